@@ -1,0 +1,127 @@
+"""The ``autosweep`` command: one entry point, one subcommand per job.
+
+A thin layer over the library. Heavy imports (numpy, OpenCascade) happen inside the
+command functions, so ``autosweep --help`` starts fast. Every user mistake ends in one
+``error: ...`` line on stderr and an exit status from :class:`ExitCode`; ``--debug``
+shows the traceback as well.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .errors import AutosweepError, ExitCode
+
+EPILOG = """\
+examples:
+  autosweep build samples/mug.json -o out/mug     build a part graph into STEP/STL/3MF/GLB
+  autosweep build samples/tap.json -o out/tap --formats step,stl
+
+exit status: 0 done, 1 internal error, 2 bad input, 3 nothing found
+"""
+
+
+def _common(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
+    # Subcommands take the flags too; SUPPRESS keeps them from resetting the top level's.
+    default = False if top else argparse.SUPPRESS
+    parser.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
+    parser.add_argument("-q", "--quiet", action="store_true", default=default, help="print nothing but errors")
+
+
+def _formats(text: str):
+    from .export import Format
+
+    names = [t.strip().lower() for t in text.split(",") if t.strip()]
+    valid = {f.value: f for f in Format}
+    bad = [n for n in names if n not in valid]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown format '{bad[0] if bad else text}' (choose from {', '.join(valid)})")
+    return [valid[n] for n in names]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="autosweep",
+        description="One photograph of a human-made object in, editable CAD out.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"autosweep {__version__}")
+    _common(parser, top=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser(
+        "build",
+        help="build a part graph (JSON) into STEP, STL, 3MF, GLB",
+        description="Build every part of a part graph as a B-rep solid and export the model.",
+        epilog="example:\n  autosweep build samples/mug.json -o out/mug\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("graph", type=Path, metavar="GRAPH.json", help="part graph file (schema autosweep.partgraph/1)")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument(
+        "--formats",
+        type=_formats,
+        default=None,
+        metavar="LIST",
+        help="comma-separated subset of step,stl,3mf,glb,json (default: all)",
+    )
+    _common(p)
+    p.set_defaults(func=cmd_build)
+    return parser
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    from .build import build_model
+    from .export import Format, write_outputs
+    from .graph import load_graph
+    from .staging import check_output_dir
+
+    t0 = time.perf_counter()
+    graph = load_graph(args.graph)
+    check_output_dir(args.out)
+    model = build_model(graph)
+    t1 = time.perf_counter()
+    written = write_outputs(model, args.out, args.formats or list(Format))
+    t2 = time.perf_counter()
+    _say(args, f"built {len(model.parts)} part(s) of '{graph.name}' in {t1 - t0:.2f} s, exported in {t2 - t1:.2f} s")
+    for path in written:
+        _say(args, f"  {path}")
+    return ExitCode.OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return ExitCode.BAD_INPUT
+    try:
+        return int(args.func(args))
+    except AutosweepError as err:
+        if args.debug:
+            import traceback
+
+            traceback.print_exc()
+        print(f"error: {err}", file=sys.stderr)
+        return int(err.exit_code)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # a bug: say so in one line, traceback only with --debug
+        if args.debug:
+            import traceback
+
+            traceback.print_exc()
+        print(f"error: internal error: {type(err).__name__}: {err} (run with --debug for the traceback)", file=sys.stderr)
+        return int(ExitCode.INTERNAL)

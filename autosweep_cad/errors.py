@@ -1,0 +1,55 @@
+"""The project's exceptions and the exit codes the CLI maps them to.
+
+Every error a user can cause is an :class:`AutosweepError` whose ``str`` is the one
+line the CLI prints after ``error:``. Kernel failures are chained with ``raise ... from``
+so ``--debug`` still shows the OpenCascade cause.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ExitCode(IntEnum):
+    """Exit statuses shared by every ``autosweep`` command (documented in the README)."""
+
+    OK = 0
+    INTERNAL = 1  #: a failure inside the CAD kernel or another bug
+    BAD_INPUT = 2  #: the input was wrong; the message says where
+    NOTHING_FOUND = 3  #: valid input, but no part was found in it
+
+
+class AutosweepError(Exception):
+    """Base class: ``str(err)`` is a complete one-line message."""
+
+    exit_code: ExitCode = ExitCode.INTERNAL
+
+    def __init__(self, where: str, what: str) -> None:
+        self.where = where
+        self.what = what
+        super().__init__(f"{where}: {what}" if where else what)
+
+
+class BadInputError(AutosweepError):
+    """A file, option or value given by the user is unusable."""
+
+    exit_code = ExitCode.BAD_INPUT
+
+
+class PartGraphError(BadInputError):
+    """A part graph violates the schema or its geometric rules.
+
+    ``where`` is a dotted location such as ``body_0.profile.radius`` or ``camera.fx``.
+    """
+
+
+class SweepError(AutosweepError):
+    """OpenCascade failed to build a part that passed validation (a kernel problem)."""
+
+    exit_code = ExitCode.INTERNAL
+
+
+class ExportError(AutosweepError):
+    """Writing an output file failed."""
+
+    exit_code = ExitCode.INTERNAL

@@ -1,0 +1,210 @@
+"""Solids -> closed triangle meshes, for STL, 3MF and GLB.
+
+Two meshers:
+
+* :func:`mesh_part` tessellates a swept part from its own definition: rings of the
+  profile at stations along the trajectory, placed in the same frame and scaled by the
+  same law that :mod:`autosweep_cad.build` hands OpenCascade, joined by quads and closed
+  by two caps. Watertight by construction and a few milliseconds per part. OpenCascade's
+  mesher needs 0.5-2 s on the high-degree B-spline faces of a curved sweep, and turning
+  its surface-deflection control off to speed it up loses 8% of the volume.
+* :func:`mesh_solid` triangulates any B-rep with OpenCascade (for shapes that are not a
+  single sweep, such as fused or shelled prints). Face triangulations are welded at
+  shared edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import tolerances as tol
+from .errors import ExportError
+from .graph import Circle, Part
+
+if TYPE_CHECKING:
+    from build123d import Solid
+
+__all__ = ["TriMesh", "mesh_part", "mesh_solid", "deflection_for"]
+
+
+@dataclass(frozen=True)
+class TriMesh:
+    """``vertices`` : (n, 3) float mm, ``faces`` : (m, 3) int, counter-clockwise outward."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def volume(self) -> float:
+        v = self.vertices[self.faces]
+        return float(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0)
+
+    def open_edges(self) -> int:
+        """Edges not shared by exactly one face in each direction (0 for a closed mesh)."""
+        e = np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]])
+        fwd = {tuple(x) for x in e.tolist()}
+        return sum(1 for a, b in fwd if (b, a) not in fwd) + (len(e) - len(fwd))
+
+
+def deflection_for(solid: Solid) -> float:
+    """Linear mesh deflection for a solid: relative to its size, clamped (tolerances.py)."""
+    bb = solid.bounding_box()
+    diag = float(np.linalg.norm([bb.size.X, bb.size.Y, bb.size.Z]))
+    return float(np.clip(tol.MESH_DEFLECTION_REL * diag, tol.MESH_DEFLECTION_MIN_MM, tol.MESH_DEFLECTION_MAX_MM))
+
+
+def _chord_angle(deflection: float, radius: float) -> float:
+    """Largest angle a chord may span on a circle of ``radius`` within ``deflection``."""
+    if radius <= deflection:
+        return math.pi / 2
+    return min(tol.MESH_ANGULAR_RAD, 2.0 * math.acos(1.0 - deflection / radius))
+
+
+def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
+    """Tessellate one part from its sweep definition (see the module docstring).
+
+    Stations along the path are placed where the tangent has turned, or the scale law
+    has left its chord, by as much as the deflection and angle allow.
+    """
+    from .build import sample_path, scale_law, trajectory_edge
+
+    edge = trajectory_edge(part)
+    law = scale_law(edge, part.scales)
+    path = sample_path(edge)
+    scale = np.array([law.Value(float(u)) for u in path.params])
+    extent = part.profile.half_extent_in_plane() * scale
+    if deflection is None:
+        span = np.ptp(path.points, axis=0)
+        diag = float(np.linalg.norm(span) + 2 * extent.max())
+        deflection = float(np.clip(tol.MESH_DEFLECTION_REL * diag, tol.MESH_DEFLECTION_MIN_MM, tol.MESH_DEFLECTION_MAX_MM))
+
+    # Profile outline in the (in-plane normal, plane normal) coordinates of a frame.
+    prof = part.profile
+    if isinstance(prof, Circle):
+        r = prof.radius * float(scale.max())
+        m = int(np.clip(math.ceil(2 * math.pi / _chord_angle(deflection, r)), 12, 720))
+        t = 2 * math.pi * np.arange(m) / m
+        outline = prof.radius * np.column_stack([np.cos(t), np.sin(t)])
+    else:
+        a = math.radians(prof.angle_deg)
+        corners = 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [prof.width, prof.height]
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        outline = corners @ rot.T
+
+    stations = _stations(path, scale, extent, deflection)
+    binormal = np.asarray(part.trajectory.plane.normal, dtype=float)
+    centres = path.points[stations]
+    tangents = path.tangents[stations]
+    normals = np.cross(binormal, tangents)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    k, m = len(stations), len(outline)
+    rings = (
+        centres[:, None, :]
+        + scale[stations, None, None]
+        * (outline[None, :, 0, None] * normals[:, None, :] + outline[None, :, 1, None] * binormal[None, None, :])
+    )
+    vertices = np.concatenate([rings.reshape(-1, 3), centres[[0, -1]]])
+    idx = np.arange(k * m).reshape(k, m)
+    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
+    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
+    side = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    start, end = k * m, k * m + 1
+    cap0 = np.column_stack([np.full(m, start), np.roll(idx[0], -1), idx[0]])
+    cap1 = np.column_stack([np.full(m, end), idx[-1], np.roll(idx[-1], -1)])
+    mesh = TriMesh(vertices, np.concatenate([side, cap0, cap1]))
+    if mesh.volume() < 0:  # the outline's winding against the tangent decides; fix it once
+        mesh = TriMesh(vertices, mesh.faces[:, [0, 2, 1]])
+    return mesh
+
+
+def _stations(path, scale: np.ndarray, extent: np.ndarray, deflection: float) -> np.ndarray:
+    """Indices of path samples to put rings at (always the first and the last)."""
+    n = len(path.params)
+    chosen = [0]
+    i = 0
+    while i < n - 1:
+        j = i + 1
+        while j < n - 1:
+            # Turning of the tangent between i and j+1, against what the outer side of
+            # the tube (curvature radius + profile half-size) tolerates.
+            turn = math.acos(float(np.clip(path.tangents[i] @ path.tangents[j + 1], -1.0, 1.0)))
+            kappa = float(path.curvature[i : j + 2].max())
+            outer = (1.0 / kappa if kappa > 1e-12 else math.inf) + float(extent[i : j + 2].max())
+            if turn > _chord_angle(deflection, outer):
+                break
+            # The scale law between i and j+1 must stay near its chord.
+            u = (path.arclength[i : j + 2] - path.arclength[i]) / (path.arclength[j + 1] - path.arclength[i])
+            chord = extent[i] + u * (extent[j + 1] - extent[i])
+            if np.abs(extent[i : j + 2] - chord).max() > deflection:
+                break
+            j += 1
+        chosen.append(j)
+        i = j
+    return np.asarray(chosen)
+
+
+def mesh_solid(solid: Solid, name: str, deflection: float | None = None) -> TriMesh:
+    """Triangulate ``solid`` into one merged, closed mesh."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.IMeshTools import IMeshTools_Parameters
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    lin = deflection_for(solid) if deflection is None else deflection
+    params = IMeshTools_Parameters()
+    params.Deflection = lin
+    params.Angle = tol.MESH_ANGULAR_RAD
+    params.ControlSurfaceDeflection = True
+    params.InParallel = False
+    BRepMesh_IncrementalMesh(solid.wrapped, params)
+    verts, faces, offset = [], [], 0
+    explorer = TopExp_Explorer(solid.wrapped, TopAbs_FACE)
+    while explorer.More():
+        face = TopoDS.Face_s(explorer.Current())
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None:
+            raise ExportError(name, "OpenCascade produced no triangulation for a face")
+        trsf = loc.Transformation()
+        nodes = np.empty((tri.NbNodes(), 3))
+        for i in range(1, tri.NbNodes() + 1):
+            p = tri.Node(i).Transformed(trsf)
+            nodes[i - 1] = (p.X(), p.Y(), p.Z())
+        tris = np.empty((tri.NbTriangles(), 3), dtype=np.int64)
+        for i in range(1, tri.NbTriangles() + 1):
+            tris[i - 1] = tri.Triangle(i).Get()
+        tris -= 1
+        if face.Orientation() == TopAbs_REVERSED:
+            tris = tris[:, [0, 2, 1]]
+        verts.append(nodes)
+        faces.append(tris + offset)
+        offset += len(nodes)
+        explorer.Next()
+    if not verts:
+        raise ExportError(name, "the solid has no faces to mesh")
+    return _merge(np.concatenate(verts), np.concatenate(faces), lin * tol.MESH_MERGE_REL)
+
+
+def _merge(vertices: np.ndarray, faces: np.ndarray, radius: float) -> TriMesh:
+    """Weld vertices closer than ``radius`` and drop triangles that collapse."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
+    n = len(vertices)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    # One representative (the first member) per welded cluster.
+    order = np.argsort(label, kind="stable")
+    first = order[np.concatenate([[True], np.diff(label[order]) != 0])]
+    new_vertices = vertices[first]
+    new_faces = label[faces]
+    keep = (new_faces[:, 0] != new_faces[:, 1]) & (new_faces[:, 1] != new_faces[:, 2]) & (new_faces[:, 0] != new_faces[:, 2])
+    return TriMesh(new_vertices, new_faces[keep])

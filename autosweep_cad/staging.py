@@ -1,0 +1,82 @@
+"""Atomic outputs: nothing half-written is ever left where a user looks.
+
+Single files are written to a temporary sibling and renamed into place. A command that
+writes a folder of files stages them all in a temporary folder beside the target and
+moves them in only after every file was written, so a failed run leaves no partial
+output and never replaces an earlier good file with a broken one. Files already in the
+target folder that the command does not write are left alone.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from .errors import BadInputError
+
+__all__ = ["write_bytes_atomic", "write_text_atomic", "staged_dir", "check_output_dir"]
+
+
+def _existing_ancestor(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists():
+        path = path.parent
+    return path
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def check_output_dir(out: Path) -> Path:
+    """Refuse an output path that cannot become a folder, before any work is done."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BadInputError(str(out), "exists and is not a directory")
+    base = _existing_ancestor(out)
+    if not base.is_dir():
+        raise BadInputError(str(out), f"{base} is a file, so no folder can be made here")
+    if not os.access(base, os.W_OK):
+        raise BadInputError(str(out), f"cannot write into {base}")
+    return out
+
+
+@contextmanager
+def staged_dir(out: Path) -> Iterator[Path]:
+    """Yield a temporary folder; on success its files replace those in ``out``."""
+    out = check_output_dir(Path(out)).absolute()
+    base = _existing_ancestor(out.parent)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.autosweep-", dir=base))
+    try:
+        yield stage
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not out.exists():
+            os.rename(stage, out)
+            return
+        for src in sorted(stage.rglob("*")):
+            if src.is_dir():
+                continue
+            dst = out / src.relative_to(stage)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
