@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,7 +34,18 @@ from .graph import Circle, CurveKind, Part, PartGraph, Rectangle
 if TYPE_CHECKING:  # build123d pulls in OpenCascade: import it only where it is used.
     from build123d import Compound, Edge, Solid
 
-__all__ = ["BuiltPart", "Model", "build_part", "build_model", "trajectory_edge", "scale_law", "sample_path"]
+__all__ = [
+    "BuiltPart",
+    "Model",
+    "build_part",
+    "build_model",
+    "check_sweep",
+    "sweep_path",
+    "SweepPath",
+    "trajectory_edge",
+    "scale_law",
+    "sample_path",
+]
 
 
 @dataclass(frozen=True)
@@ -151,10 +163,30 @@ def sample_path(edge: Edge, n: int = tol.PATH_SAMPLES) -> PathSamples:
     return PathSamples(pts, d1s / speed[:, None], curvature, arclength, u)
 
 
-def _check_sweep(part: Part, edge: Edge, law) -> None:
+@dataclass(frozen=True)
+class SweepPath:
+    """A part's evaluated axis: the OCC edge, its scale law, dense samples and the law's
+    value at each sample (``scale`` : (n,))."""
+
+    edge: Edge
+    law: object
+    samples: PathSamples
+    scale: np.ndarray
+
+
+@lru_cache(maxsize=256)
+def sweep_path(part: Part) -> SweepPath:
+    """Evaluate a part's axis once; the checks, the builder and the mesher share it."""
+    edge = trajectory_edge(part)
+    law = scale_law(edge, part.scales)
+    samples = sample_path(edge)
+    scale = np.array([law.Value(float(u)) for u in samples.params])
+    return SweepPath(edge, law, samples, scale)
+
+
+def _check_sweep(part: Part, path: SweepPath) -> None:
     """Refuse a sweep whose surface would fold onto itself (bad input, exit 2)."""
-    s = sample_path(edge)
-    scale = np.array([law.Value(float(u)) for u in s.params])
+    s, scale = path.samples, path.scale
     smax = max(part.scales)
     low = np.flatnonzero(scale <= tol.MIN_SCALE_FRACTION * smax)
     if low.size:
@@ -195,6 +227,11 @@ def _check_sweep(part: Part, edge: Edge, law) -> None:
             )
 
 
+def check_sweep(part: Part) -> None:
+    """Raise PartGraphError if the part's sweep would self-intersect (no solid is built)."""
+    _check_sweep(part, sweep_path(part))
+
+
 def _profile_wire(part: Part, edge: Edge):
     """The unscaled profile at the start of the path, perpendicular to its tangent."""
     from build123d import Plane, Vector, Wire
@@ -221,9 +258,9 @@ def build_part(part: Part) -> Solid:
     from OCP.gp import gp_Dir
     from OCP.Standard import Standard_Failure
 
-    edge = trajectory_edge(part)
-    law = scale_law(edge, part.scales)
-    _check_sweep(part, edge, law)
+    path = sweep_path(part)
+    _check_sweep(part, path)
+    edge, law = path.edge, path.law
     profile = _profile_wire(part, edge)
     constant = max(part.scales) - min(part.scales) <= 1e-12 * max(part.scales)
     try:

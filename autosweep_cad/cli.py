@@ -9,6 +9,7 @@ shows the traceback as well.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -21,6 +22,7 @@ EPILOG = """\
 examples:
   autosweep build samples/mug.json -o out/mug     build a part graph into STEP/STL/3MF/GLB
   autosweep build samples/tap.json -o out/tap --formats step,stl
+  autosweep synth 200 -o data/bench --seed 7       render 200 synthetic scenes with ground truth
 
 exit status: 0 done, 1 internal error, 2 bad input, 3 nothing found
 """
@@ -73,6 +75,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _common(p)
     p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser(
+        "synth",
+        help="render synthetic scenes with ground truth (training and evaluation data)",
+        description="Render N procedural objects in randomized scenes, each with its photo, "
+        "part masks, part graph, camera, depth, edges and mesh. Deterministic for a seed.",
+        epilog="example:\n  autosweep synth 200 -o data/bench --seed 7\n\nformat: docs/synthetic-data.md\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("count", type=int, metavar="N", help="number of scenes")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="DIR", help="output folder (existing scenes are kept)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the whole set (default 0)")
+    p.add_argument("--size", type=int, default=256, help="image width and height in pixels (default 256)")
+    p.add_argument("--families", type=lambda t: tuple(x.strip() for x in t.split(",") if x.strip()), default=(), metavar="LIST", help="comma-separated families (default: all)")
+    p.add_argument("--supersample", type=int, default=1, help="antialiasing factor 1..4 (default 1)")
+    p.add_argument("--no-clutter", dest="clutter", action="store_false", help="leave out distractor objects")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)")
+    _common(p)
+    p.set_defaults(func=cmd_synth)
     return parser
 
 
@@ -97,6 +118,18 @@ def cmd_build(args: argparse.Namespace) -> int:
     _say(args, f"built {len(model.parts)} part(s) of '{graph.name}' in {t1 - t0:.2f} s, exported in {t2 - t1:.2f} s")
     for path in written:
         _say(args, f"  {path}")
+    return ExitCode.OK
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    # The image side is imported only by the commands that use it.
+    from recognition.synth.engine import SynthConfig, generate
+
+    cfg = SynthConfig(count=args.count, seed=args.seed, size=args.size, families=args.families, supersample=args.supersample, clutter=args.clutter, workers=args.workers).check()
+    t0 = time.perf_counter()
+    summaries = generate(cfg, args.out, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    _say(args, f"{len(summaries)} scene(s) in {args.out} ({dt:.1f} s, {len(summaries) / max(dt, 1e-9):.1f} scenes/s)")
     return ExitCode.OK
 
 

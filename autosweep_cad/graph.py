@@ -406,12 +406,17 @@ def _schema_message(err: Any) -> str:
     return err.message
 
 
-def _check_schema(doc: Any) -> None:
+@lru_cache(maxsize=1)
+def _validator() -> Any:
     import jsonschema
 
+    return jsonschema.Draft202012Validator(graph_schema())
+
+
+def _check_schema(doc: Any) -> None:
     if not isinstance(doc, dict):
         raise PartGraphError("graph", f"must be a JSON object (got {type(doc).__name__})")
-    validator = jsonschema.Draft202012Validator(graph_schema())
+    validator = _validator()
     errors = sorted(validator.iter_errors(doc), key=lambda e: (list(map(str, e.absolute_path)), e.validator))
     if errors:
         # The deepest error first: it names the most precise field.

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,15 +29,31 @@ from .graph import Circle, Part
 if TYPE_CHECKING:
     from build123d import Solid
 
-__all__ = ["TriMesh", "mesh_part", "mesh_solid", "deflection_for"]
+__all__ = ["Region", "TriMesh", "mesh_part", "mesh_solid", "deflection_for"]
+
+
+class Region(IntEnum):
+    """Which surface of a swept part a triangle belongs to."""
+
+    SIDE = 0
+    START_CAP = 1  #: the profile at the trajectory's first point
+    END_CAP = 2  #: the profile at its last point
 
 
 @dataclass(frozen=True)
 class TriMesh:
-    """``vertices`` : (n, 3) float mm, ``faces`` : (m, 3) int, counter-clockwise outward."""
+    """``vertices`` : (n, 3) float mm, ``faces`` : (m, 3) int, counter-clockwise outward.
+
+    Sweeps also carry ``regions`` : (m,) :class:`Region` per face and ``coords`` : (n, 3)
+    per vertex, ``(s, cos a, sin a)``: ``s`` the arc-length fraction along the axis and
+    ``a`` the angle around it (the perimeter fraction for a rectangle, times 2 pi). The
+    angle is stored as a point on the unit circle so it interpolates without a seam.
+    """
 
     vertices: np.ndarray
     faces: np.ndarray
+    regions: np.ndarray | None = None
+    coords: np.ndarray | None = None
 
     def volume(self) -> float:
         v = self.vertices[self.faces]
@@ -69,12 +86,10 @@ def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
     Stations along the path are placed where the tangent has turned, or the scale law
     has left its chord, by as much as the deflection and angle allow.
     """
-    from .build import sample_path, scale_law, trajectory_edge
+    from .build import sweep_path
 
-    edge = trajectory_edge(part)
-    law = scale_law(edge, part.scales)
-    path = sample_path(edge)
-    scale = np.array([law.Value(float(u)) for u in path.params])
+    swept = sweep_path(part)
+    path, scale = swept.samples, swept.scale
     extent = part.profile.half_extent_in_plane() * scale
     if deflection is None:
         span = np.ptp(path.points, axis=0)
@@ -88,13 +103,16 @@ def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
         m = int(np.clip(math.ceil(2 * math.pi / _chord_angle(deflection, r)), 12, 720))
         t = 2 * math.pi * np.arange(m) / m
         outline = prof.radius * np.column_stack([np.cos(t), np.sin(t)])
+        around = t
     else:
         a = math.radians(prof.angle_deg)
         corners = 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [prof.width, prof.height]
         rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         outline = corners @ rot.T
+        edge_len = np.array([prof.width, prof.height, prof.width, prof.height])
+        around = 2 * math.pi * np.concatenate([[0.0], np.cumsum(edge_len)[:-1]]) / edge_len.sum()
 
-    stations = _stations(path, scale, extent, deflection)
+    stations = _stations(path, extent, deflection)
     binormal = np.asarray(part.trajectory.plane.normal, dtype=float)
     centres = path.points[stations]
     tangents = path.tangents[stations]
@@ -114,33 +132,47 @@ def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
     start, end = k * m, k * m + 1
     cap0 = np.column_stack([np.full(m, start), np.roll(idx[0], -1), idx[0]])
     cap1 = np.column_stack([np.full(m, end), idx[-1], np.roll(idx[-1], -1)])
-    mesh = TriMesh(vertices, np.concatenate([side, cap0, cap1]))
+    faces = np.concatenate([side, cap0, cap1])
+    regions = np.concatenate([np.full(len(side), Region.SIDE), np.full(m, Region.START_CAP), np.full(m, Region.END_CAP)])
+    frac = path.arclength[stations] / path.arclength[-1]
+    coords = np.column_stack([
+        np.repeat(frac, m), np.tile(np.cos(around), k), np.tile(np.sin(around), k),
+    ])
+    coords = np.concatenate([coords, [[0.0, 1.0, 0.0], [1.0, 1.0, 0.0]]])
+    mesh = TriMesh(vertices, faces, regions.astype(np.int8), coords)
     if mesh.volume() < 0:  # the outline's winding against the tangent decides; fix it once
-        mesh = TriMesh(vertices, mesh.faces[:, [0, 2, 1]])
+        mesh = TriMesh(vertices, faces[:, [0, 2, 1]], mesh.regions, coords)
     return mesh
 
 
-def _stations(path, scale: np.ndarray, extent: np.ndarray, deflection: float) -> np.ndarray:
-    """Indices of path samples to put rings at (always the first and the last)."""
+def _stations(path, extent: np.ndarray, deflection: float) -> np.ndarray:
+    """Indices of path samples to put rings at (always the first and the last).
+
+    Greedy from the start: the next station is the farthest sample that the tangent
+    reaches within the chord angle the outer side of the tube allows (curvature radius
+    plus profile half-size), and before which the profile size stays within the
+    deflection of its chord.
+    """
     n = len(path.params)
+    dots = np.clip(np.einsum("ij,ij->i", path.tangents[:-1], path.tangents[1:]), -1.0, 1.0)
+    turn = np.concatenate([[0.0], np.cumsum(np.arccos(dots))])
+    outer = 1.0 / np.maximum(path.curvature, 1e-12) + extent
+    allowed = np.minimum(tol.MESH_ANGULAR_RAD, 2.0 * np.arccos(np.clip(1.0 - deflection / outer, -1.0, 1.0)))
+
+    def law_ok(i: int, j: int) -> bool:
+        u = (path.arclength[i : j + 1] - path.arclength[i]) / (path.arclength[j] - path.arclength[i])
+        chord = extent[i] + u * (extent[j] - extent[i])
+        return bool(np.abs(extent[i : j + 1] - chord).max() <= deflection)
+
     chosen = [0]
     i = 0
     while i < n - 1:
-        j = i + 1
-        while j < n - 1:
-            # Turning of the tangent between i and j+1, against what the outer side of
-            # the tube (curvature radius + profile half-size) tolerates.
-            turn = math.acos(float(np.clip(path.tangents[i] @ path.tangents[j + 1], -1.0, 1.0)))
-            kappa = float(path.curvature[i : j + 2].max())
-            outer = (1.0 / kappa if kappa > 1e-12 else math.inf) + float(extent[i : j + 2].max())
-            if turn > _chord_angle(deflection, outer):
-                break
-            # The scale law between i and j+1 must stay near its chord.
-            u = (path.arclength[i : j + 2] - path.arclength[i]) / (path.arclength[j + 1] - path.arclength[i])
-            chord = extent[i] + u * (extent[j + 1] - extent[i])
-            if np.abs(extent[i : j + 2] - chord).max() > deflection:
-                break
-            j += 1
+        j = int(np.searchsorted(turn, turn[i] + allowed[i], side="right")) - 1
+        j = min(max(j, i + 1), n - 1)
+        window_allowed = float(allowed[i : j + 1].min())
+        j = min(max(int(np.searchsorted(turn, turn[i] + window_allowed, side="right")) - 1, i + 1), n - 1)
+        while j > i + 1 and not law_ok(i, j):
+            j = i + max(1, (j - i) // 2)
         chosen.append(j)
         i = j
     return np.asarray(chosen)

@@ -70,8 +70,12 @@ def world_to_camera(points: np.ndarray, world_from_camera: np.ndarray) -> np.nda
     return (np.asarray(points, dtype=float) - t) @ r
 
 
-def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics) -> Raster:
-    """Rasterize ``vertices`` : (n, 3) camera frame, ``faces`` : (m, 3) int."""
+def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics, *, orthographic: bool = False) -> Raster:
+    """Rasterize ``vertices`` : (n, 3) camera frame, ``faces`` : (m, 3) int.
+
+    ``orthographic``: project along z with ``fx``/``fy`` in pixels per mm (shadow maps);
+    depth then interpolates linearly.
+    """
     h, w = k.height, k.width
     depth = np.full(h * w, np.inf)
     face_of = np.full(h * w, -1, dtype=np.int64)
@@ -82,14 +86,29 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics) -> Raster:
         return Raster(depth.reshape(h, w), face_of.reshape(h, w), bary.reshape(h, w, 3))
 
     tri = v[f]  # (m, 3, 3)
-    z = tri[:, :, 2]
-    keep = (z > NEAR_MM).all(axis=1)
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    keep &= np.einsum("ij,ij->i", normal, tri[:, 0]) < 0  # facing the camera
-    ids = np.flatnonzero(keep)
-    tri, z = tri[ids], z[ids]
-    px = k.fx * tri[:, :, 0] / z + k.cx  # (m, 3) continuous pixel coords
-    py = k.fy * tri[:, :, 1] / z + k.cy
+    if orthographic:
+        facing = normal[:, 2] < 0
+    else:
+        facing = np.einsum("ij,ij->i", normal, tri[:, 0]) < 0  # same for any vertex of the plane
+    z = tri[:, :, 2]
+    front = z > NEAR_MM
+    whole = facing & front.all(axis=1)
+    ids = np.flatnonzero(whole)
+    tri = tri[ids]
+    # ``sub`` maps a rasterized triangle's barycentrics to its source face's: identity,
+    # except for the pieces of faces clipped at the near plane.
+    sub = np.broadcast_to(np.eye(3), (len(ids), 3, 3))
+    straddle = np.flatnonzero(facing & front.any(axis=1) & ~front.all(axis=1))
+    if len(straddle):
+        ctri, csub, cids = _clip_near(v[f[straddle]], straddle)
+        tri = np.concatenate([tri, ctri])
+        sub = np.concatenate([sub, csub])
+        ids = np.concatenate([ids, cids])
+    z = tri[:, :, 2]
+    w_ = np.ones_like(z) if orthographic else z  # perspective divide
+    px = k.fx * tri[:, :, 0] / w_ + k.cx  # (m, 3) continuous pixel coords
+    py = k.fy * tri[:, :, 1] / w_ + k.cy
     x0 = np.clip(np.floor(px.min(axis=1) - 0.5), 0, w).astype(np.int64)
     x1 = np.clip(np.ceil(px.max(axis=1) - 0.5), -1, w - 1).astype(np.int64)
     y0 = np.clip(np.floor(py.min(axis=1) - 0.5), 0, h).astype(np.int64)
@@ -126,8 +145,10 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics) -> Raster:
         ti, l0, l1, l2 = ti[inside], l0[inside], l1[inside], l2[inside]
         pix = qy[inside] * w + qx[inside]
         zt = z[ti]
-        inv = l0 / zt[:, 0] + l1 / zt[:, 1] + l2 / zt[:, 2]
-        d = 1.0 / inv
+        if orthographic:
+            d = l0 * zt[:, 0] + l1 * zt[:, 1] + l2 * zt[:, 2]
+        else:
+            d = 1.0 / (l0 / zt[:, 0] + l1 / zt[:, 1] + l2 / zt[:, 2])
         # Nearest per pixel: sort by (pixel, depth), keep the first of each pixel, then
         # merge with what earlier batches left.
         order = np.lexsort((d, pix))
@@ -139,6 +160,39 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics) -> Raster:
         o = order[first][win]
         depth[pix] = d
         face_of[pix] = ids[ti[o]]
-        pc = np.column_stack([l0[o] / zt[o, 0], l1[o] / zt[o, 1], l2[o] / zt[o, 2]]) * d[:, None]
-        bary[pix] = pc
+        if orthographic:
+            lam = np.column_stack([l0[o], l1[o], l2[o]])
+        else:
+            lam = np.column_stack([l0[o] / zt[o, 0], l1[o] / zt[o, 1], l2[o] / zt[o, 2]]) * d[:, None]
+        bary[pix] = np.einsum("pk,pkj->pj", lam, sub[ti[o]])
     return Raster(depth.reshape(h, w), face_of.reshape(h, w), bary.reshape(h, w, 3))
+
+
+def _clip_near(tris: np.ndarray, face_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clip triangles that cross the near plane; the pieces keep their source face.
+
+    Returns the pieces (k, 3, 3), each piece's vertices as barycentric weights of its
+    source triangle (k, 3, 3), and the source face ids (k,). Few triangles cross (large
+    floor and wall quads), so a plain loop is fine here.
+    """
+    out_tri, out_sub, out_ids = [], [], []
+    eye = np.eye(3)
+    for t, fid in zip(tris, face_ids):
+        poly = [(t[i], eye[i]) for i in range(3)]
+        clipped = []
+        for i in range(3):
+            (p, bp), (q, bq) = poly[i], poly[(i + 1) % 3]
+            p_in, q_in = p[2] > NEAR_MM, q[2] > NEAR_MM
+            if p_in:
+                clipped.append((p, bp))
+            if p_in != q_in:
+                a = (NEAR_MM - p[2]) / (q[2] - p[2])
+                clipped.append((p + a * (q - p), bp + a * (bq - bp)))
+        for j in range(1, len(clipped) - 1):  # fan: 1 or 2 triangles
+            piece = [clipped[0], clipped[j], clipped[j + 1]]
+            out_tri.append(np.array([x[0] for x in piece]))
+            out_sub.append(np.array([x[1] for x in piece]))
+            out_ids.append(fid)
+    if not out_tri:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), np.zeros(0, dtype=np.int64)
+    return np.array(out_tri), np.array(out_sub), np.array(out_ids, dtype=np.int64)

@@ -1,0 +1,424 @@
+"""One synthetic scene: an object drawn from a family, placed in a randomized room,
+seen by a randomized camera, rendered with exact ground truth.
+
+:func:`make_scene` draws every random choice from one seed (so a scene is a pure function
+of ``(seed, size, families)``); :func:`render_scene` turns it into pixels and ground
+truth. The domain randomization aims at real photos: diffuse, glossy and metallic
+finishes; uniform, noisy, banded, striped, checkered and printed-label textures; a key
+light with shadow-mapped (contact) shadows plus fill light; a table and sometimes a wall;
+procedural backgrounds; distractor blobs that are not parts, some in front of the object;
+vertical FoV 25-70 degrees and elevations that show the profile; blur, sensor noise,
+exposure and white-balance jitter (JPEG artifacts come from saving); and a line-drawing
+("sketch") style.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from autosweep_cad.graph import Camera, PartGraph, PartKind
+from autosweep_cad.mesh import Region, mesh_part
+
+from ..render import Intrinsics, Raster, rasterize, world_to_camera
+from ..shading import Light, linear_to_srgb, pixel_normals, shade
+from .families import FAMILIES, draw_object
+from .textures import PartTexture, background, draw_part_texture, random_color, value_noise
+
+__all__ = ["Surface", "Scene", "SceneRender", "make_scene", "render_scene", "instance_masks", "SUPERSAMPLE"]
+
+#: Antialiasing: the photo may be rendered at this factor and averaged down. 1 by
+#: default: at 2 every per-pixel stage costs 4x, and blur + JPEG randomization already
+#: soften edges as real photos do (``autosweep synth --supersample 2`` for figures).
+SUPERSAMPLE = 1
+SHADOW_MAP_PX = 320
+SKETCH_PROBABILITY = 0.12
+#: Surface kinds (the ``kind`` of a :class:`Surface`).
+PART, PLANE, WALL, DISTRACTOR = "part", "plane", "wall", "distractor"
+
+
+@dataclass(frozen=True)
+class Surface:
+    """What one group of triangles is made of."""
+
+    kind: str
+    part: int  # index into graph.parts, or -1
+    texture: PartTexture
+    specular: float
+    shininess: float
+    metallic: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Geometry in world coordinates (mm) plus every rendering choice.
+
+    ``owner`` : (m,) surface index per face; ``region`` : (m,) :class:`Region` or -1;
+    ``coords`` : (n, 3) per-vertex (s, cos a, sin a) of parts (zeros elsewhere).
+    """
+
+    seed: int
+    family: str
+    style: str
+    graph: PartGraph
+    vertices: np.ndarray
+    faces: np.ndarray
+    owner: np.ndarray
+    region: np.ndarray
+    coords: np.ndarray
+    surfaces: tuple[Surface, ...]
+    lights: tuple[Light, ...]  # directions in the world frame
+    ambient: float
+    post: dict = field(default_factory=dict)
+    view: dict = field(default_factory=dict)
+
+    @property
+    def camera(self) -> Camera:
+        assert self.graph.camera is not None
+        return self.graph.camera
+
+
+@dataclass(frozen=True)
+class SceneRender:
+    """``image`` (H, W, 3) uint8 sRGB; ground truth at the same size: ``part`` (H, W)
+    part index or -1, ``region`` (H, W) Region or -1, ``depth`` (H, W) camera z mm or 0,
+    ``edges`` (H, W) bool."""
+
+    image: np.ndarray
+    part: np.ndarray
+    region: np.ndarray
+    depth: np.ndarray
+    edges: np.ndarray
+
+
+# ----------------------------------------------------------------------------- composing
+
+
+def _finish(rng: np.random.Generator) -> tuple[float, float, float]:
+    r = rng.random()
+    if r < 0.5:  # diffuse
+        return float(rng.uniform(0.0, 0.12)), float(rng.uniform(5, 20)), 0.0
+    if r < 0.8:  # glossy
+        return float(rng.uniform(0.3, 0.9)), float(rng.uniform(40, 250)), 0.0
+    return float(rng.uniform(0.6, 1.0)), float(rng.uniform(30, 150)), float(rng.uniform(0.6, 1.0))  # metallic
+
+
+def _blob(rng: np.random.Generator, radius: float, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    v = np.asarray(sphere.vertices, dtype=float)
+    bump = value_noise(v * rng.uniform(0.8, 2.0) + rng.uniform(0, 100, 3), int(rng.integers(1 << 30)), octaves=2)
+    v = v * (1 + rng.uniform(0.0, 0.5) * (bump - 0.5))[:, None]
+    v = v * radius * rng.uniform(0.7, 1.3, size=3)
+    return v + centre, np.asarray(sphere.faces, dtype=np.int64)
+
+
+def _quad(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return corners, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = None, *, clutter: bool = True) -> Scene:
+    """Draw one scene; everything random comes from ``seed``.
+
+    ``clutter=False`` leaves out the distractor objects (clean sets, figures, checks).
+    """
+    rng = np.random.default_rng(seed)
+    names = tuple(families) if families else tuple(FAMILIES)
+    family = str(rng.choice(names))
+    graph = draw_object(rng, family)
+    style = "sketch" if rng.random() < SKETCH_PROBABILITY else "photo"
+
+    verts, faces, owner, region, coords, surfaces = [], [], [], [], [], []
+    offset = 0
+
+    def add(v, f, surface, reg=None, crd=None):
+        nonlocal offset
+        verts.append(v)
+        faces.append(f + offset)
+        owner.append(np.full(len(f), len(surfaces)))
+        region.append(np.full(len(f), -1, dtype=np.int8) if reg is None else reg.astype(np.int8))
+        coords.append(np.zeros((len(v), 3)) if crd is None else crd)
+        surfaces.append(surface)
+        offset += len(v)
+
+    shared = rng.random() < 0.6  # composites often share one material
+    tex0, fin0 = draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng)
+    for i, part in enumerate(graph.parts):
+        m = mesh_part(part)
+        tex, fin = (tex0, fin0) if (shared or i == 0) else (draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng))
+        add(m.vertices, m.faces, Surface(PART, i, tex, *fin), m.regions, m.coords)
+    graph = replace(graph, parts=tuple(replace(p, color=_hex(surfaces[i].texture.base)) for i, p in enumerate(graph.parts)))
+
+    obj = np.concatenate(verts)
+    lo, hi = obj.min(axis=0), obj.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    radius = float(np.linalg.norm(hi - lo) / 2)
+
+    # Camera: the bounding sphere fills a random share of the field of view.
+    vfov = float(rng.uniform(25, 70))
+    elevation = float(rng.uniform(8, 60))
+    azimuth = float(rng.uniform(0, 360))
+    fill = float(rng.uniform(0.5, 0.9))
+    dist = radius / math.sin(math.radians(vfov / 2) * fill)
+    target = centre + rng.uniform(-0.12, 0.12, 3) * radius
+    e, a = math.radians(elevation), math.radians(azimuth)
+    eye = target + dist * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    camera = Camera.look_at(tuple(float(x) for x in eye), tuple(float(x) for x in target), width=size, height=size, vfov_deg=vfov)
+    graph = replace(graph, camera=camera)
+
+    if style == "photo":
+        # Table: a large quad under the object.
+        big = 40 * radius
+        # Frequencies per 200 mm tile: coarse enough not to alias at 256 px.
+        plane_tex = PartTexture(str(rng.choice(["uniform", "noise", "noise", "checker"])), random_color(rng), random_color(rng), float(rng.uniform(0.5, 3)), int(rng.integers(1 << 30)))
+        c = np.array([[-big, -big, 0], [big, -big, 0], [big, big, 0], [-big, big, 0]], dtype=float) + [centre[0], centre[1], 0]
+        add(*_quad(c), Surface(PLANE, -1, plane_tex, float(rng.uniform(0, 0.3)), float(rng.uniform(5, 60)), 0.0))
+        if rng.random() < 0.5:  # a wall behind the object
+            back = -np.array([math.cos(a), math.sin(a), 0.0])
+            side = np.array([-back[1], back[0], 0.0])
+            at = centre + back * radius * rng.uniform(1.5, 5.0)
+            at[2] = 0
+            wc = np.array([at - side * big, at + side * big, at + side * big + [0, 0, big], at - side * big + [0, 0, big]])
+            wall_tex = PartTexture(str(rng.choice(["uniform", "noise", "bands"])), random_color(rng), random_color(rng), float(rng.uniform(1, 6)), int(rng.integers(1 << 30)))
+            add(*_quad(wc), Surface(WALL, -1, wall_tex, 0.05, 10.0, 0.0))
+        for k in range(int(rng.integers(0, 5)) if clutter else 0):
+            rd = radius * rng.uniform(0.12, 0.5)
+            if k == 0 and rng.random() < 0.35:  # in front of the object, partly hiding it
+                ang = a + math.radians(rng.uniform(-25, 25))
+                dd = radius + rd * rng.uniform(1.0, 1.6)
+            else:
+                ang = rng.uniform(0, 2 * math.pi)
+                dd = radius + rd * rng.uniform(1.1, 3.0)
+            pos = np.array([centre[0] + dd * math.cos(ang), centre[1] + dd * math.sin(ang), rd * 0.8])
+            bv, bf = _blob(rng, rd, pos)
+            add(bv, bf, Surface(DISTRACTOR, -1, draw_part_texture(rng, int(rng.integers(1 << 30))), *_finish(rng)))
+
+    key_az, key_el = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(25, 80))
+    key = -np.array([math.cos(key_el) * math.cos(key_az), math.cos(key_el) * math.sin(key_az), math.sin(key_el)])
+    tint = 1 + rng.uniform(-0.12, 0.12, 3)
+    lights = [Light(tuple(key), tuple(tint), float(rng.uniform(0.6, 1.2)))]
+    for _ in range(int(rng.integers(0, 3))):
+        fa, fe = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(5, 70))
+        d = -np.array([math.cos(fe) * math.cos(fa), math.cos(fe) * math.sin(fa), math.sin(fe)])
+        lights.append(Light(tuple(d), tuple(1 + rng.uniform(-0.1, 0.1, 3)), float(rng.uniform(0.1, 0.5))))
+
+    post = {
+        "blur": 0.0 if rng.random() < 0.5 else float(rng.uniform(0.3, 1.2)),
+        "noise": float(rng.uniform(0.0, 0.03)),
+        "exposure": float(rng.uniform(0.8, 1.25)),
+        "white_balance": [float(x) for x in 1 + rng.uniform(-0.08, 0.08, 3)],
+        "jpeg_quality": int(rng.integers(40, 96)),
+        "background_seed": int(rng.integers(1 << 30)),
+        "line_gray": float(rng.uniform(0.0, 0.35)),
+        "line_px": float(rng.uniform(0.8, 2.0)),
+    }
+    view = {"vfov_deg": vfov, "elevation_deg": elevation, "azimuth_deg": azimuth, "fill": fill}
+    return Scene(
+        seed=seed, family=family, style=style, graph=graph,
+        vertices=np.concatenate(verts), faces=np.concatenate(faces), owner=np.concatenate(owner),
+        region=np.concatenate(region), coords=np.concatenate(coords), surfaces=tuple(surfaces),
+        lights=tuple(lights), ambient=float(rng.uniform(0.1, 0.35)), post=post, view=view,
+    )
+
+
+def _hex(linear_rgb: np.ndarray) -> str:
+    srgb = linear_to_srgb(np.asarray(linear_rgb, dtype=float))
+    return "#" + "".join(f"{int(round(c * 255)):02X}" for c in srgb)
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def _intrinsics(camera: Camera) -> Intrinsics:
+    return Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
+
+
+def _rays(k: Intrinsics) -> np.ndarray:
+    jj, ii = np.meshgrid(np.arange(k.width) + 0.5, np.arange(k.height) + 0.5)
+    return np.stack([(jj - k.cx) / k.fx, (ii - k.cy) / k.fy, np.ones_like(jj)], -1)
+
+
+def _shadow(scene: Scene, world_pts: np.ndarray, light: Light) -> np.ndarray:
+    """Share of ``light`` reaching each point (p,), from a shadow map of the casters."""
+    casters = np.isin(np.array([s.kind for s in scene.surfaces]), [PART, DISTRACTOR])[scene.owner]
+    f = scene.faces[casters]
+    used = np.unique(f)
+    v = scene.vertices[used]
+    remap = np.full(len(scene.vertices), -1)
+    remap[used] = np.arange(len(used))
+    f = remap[f]
+    z = np.asarray(light.direction, dtype=float)
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    basis = np.stack([x, y, z], axis=1)
+    c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    r = float(np.linalg.norm(v - c, axis=1).max()) * 1.05
+    n = SHADOW_MAP_PX
+    scale = n / (2 * r)
+    k = Intrinsics(n, n, scale, scale, n / 2, n / 2)
+    lv = (v - c) @ basis + [0, 0, 2 * r]
+    smap = rasterize(lv, f, k, orthographic=True).depth
+    q = (world_pts - c) @ basis + [0, 0, 2 * r]
+    texel = 2 * r / n
+    bias = 2.5 * texel
+    lit = np.zeros(len(q))
+    taps = [(-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0)]
+    for dx, dy in taps:
+        col = np.floor(q[:, 0] * scale + n / 2 + dx * 0.75).astype(int)
+        row = np.floor(q[:, 1] * scale + n / 2 + dy * 0.75).astype(int)
+        inside = (col >= 0) & (col < n) & (row >= 0) & (row < n)
+        occluder = np.full(len(q), np.inf)
+        occluder[inside] = smap[row[inside], col[inside]]
+        lit += (q[:, 2] <= occluder + bias).astype(float)
+    return lit / len(taps)
+
+
+def _labels_and_edges(scene: Scene, r: Raster, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Part index map, region map and edge map of a raster (``normals`` : (H, W, 3))."""
+    hit = r.hit
+    kind_is_part = np.array([s.kind == PART for s in scene.surfaces])
+    part_of_surface = np.array([s.part for s in scene.surfaces])
+    owner = np.where(hit, scene.owner[np.maximum(r.face, 0)], -1)
+    is_part = hit & kind_is_part[np.maximum(owner, 0)]
+    part = np.where(is_part, part_of_surface[np.maximum(owner, 0)], -1)
+    region = np.where(is_part, scene.region[np.maximum(r.face, 0)], -1)
+    depth = np.where(hit, r.depth, 0.0)
+    label = np.where(is_part, part * 4 + region, -1)
+    edges = np.zeros(part.shape, dtype=bool)
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(1, None), slice(None, -1)
+        la, lb = label[tuple(a)], label[tuple(b)]
+        either = (la >= 0) | (lb >= 0)
+        jump = np.abs(depth[tuple(a)] - depth[tuple(b)]) > 0.02 * np.maximum(depth[tuple(a)], depth[tuple(b)])
+        crease = np.einsum("ijk,ijk->ij", normals[tuple(a)], normals[tuple(b)]) < math.cos(math.radians(30))
+        e = either & ((la != lb) | jump | crease)
+        edges[tuple(a)] |= e
+        edges[tuple(b)] |= e
+    return part, region, edges
+
+
+def render_scene(scene: Scene, supersample: int = SUPERSAMPLE) -> SceneRender:
+    """Pixels and ground truth of a scene at the camera's resolution."""
+    cam = scene.camera
+    rot = np.asarray(cam.world_from_camera)[:3, :3]
+    vc = world_to_camera(scene.vertices, cam.world_from_camera)
+    k = _intrinsics(cam)
+
+    # Ground truth: one sample per pixel centre, the exact definition of a mask pixel.
+    gt = rasterize(vc, scene.faces, k)
+    gt_normals = pixel_normals(gt, vc, scene.faces)
+    part, region, edges = _labels_and_edges(scene, gt, gt_normals)
+    depth = np.where(part >= 0, gt.depth, 0.0).astype(np.float32)
+
+    ks = k.scaled(supersample)
+    if supersample == 1:
+        r, normals = gt, gt_normals
+    else:
+        r = rasterize(vc, scene.faces, ks)
+        normals = pixel_normals(r, vc, scene.faces)
+    if scene.style == "sketch":
+        img = _sketch(scene, r, normals, ks, supersample)
+    else:
+        img = _photo(scene, r, normals, ks, rot)
+    h, w = k.height, k.width
+    if supersample > 1:
+        img = img.reshape(h, supersample, w, supersample, 3).mean(axis=(1, 3))
+    img = _post(scene, img)
+    return SceneRender(img, part.astype(np.int16), region.astype(np.int8), depth, edges)
+
+
+def _photo(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, rot: np.ndarray) -> np.ndarray:
+    hit = r.hit
+    rays = _rays(k)
+    img = background(np.random.default_rng(scene.post["background_seed"]), k.width, k.height)
+    if not hit.any():
+        return img
+    f = r.face[hit]
+    b = r.bary[hit]
+    cam_pts = rays[hit] * r.depth[hit][:, None]
+    world = cam_pts @ rot.T + np.asarray(scene.camera.world_from_camera)[:3, 3]
+    normals = normals[hit]
+    view = -cam_pts / np.linalg.norm(cam_pts, axis=1, keepdims=True)
+    crd = np.einsum("pk,pkj->pj", b, scene.coords[scene.faces[f]])
+    s_along, ang = crd[:, 0], np.arctan2(crd[:, 2], crd[:, 1])
+    owner = scene.owner[f]
+    n = len(f)
+    albedo = np.zeros((n, 3))
+    spec, shin, metal = np.zeros(n), np.ones(n), np.zeros(n)
+    for i, surf in enumerate(scene.surfaces):
+        sel = owner == i
+        if not sel.any():
+            continue
+        if surf.kind == PART:
+            albedo[sel] = surf.texture.albedo(s_along[sel], ang[sel], world[sel])
+        else:
+            # Not swept: planar texture coordinates from the world position (200 mm tiles).
+            u, v = (world[sel, 2], world[sel, 0] + world[sel, 1]) if surf.kind == WALL else (world[sel, 0], world[sel, 1])
+            albedo[sel] = surf.texture.albedo(u / 200.0, v / 200.0 * math.pi, world[sel])
+        spec[sel], shin[sel], metal[sel] = surf.specular, surf.shininess, surf.metallic
+    shadow = np.ones((n, len(scene.lights)))
+    shadow[:, 0] = _shadow(scene, world, scene.lights[0])
+    lights_cam = [Light(tuple(np.asarray(li.direction) @ rot), li.color, li.intensity) for li in scene.lights]
+    img[hit] = shade(normals, view, albedo, spec, shin, metal, lights_cam, ambient=scene.ambient, shadow=shadow)
+    return img
+
+
+def _sketch(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, supersample: int) -> np.ndarray:
+    from scipy.ndimage import binary_dilation
+
+    _, _, edges = _labels_and_edges(scene, r, normals)
+    px = scene.post["line_px"] * supersample
+    if px > 1.5:
+        edges = binary_dilation(edges, iterations=int(round(px / 2)))
+    rng = np.random.default_rng(scene.post["background_seed"])
+    paper = np.array([0.95, 0.93, 0.88]) * rng.uniform(0.85, 1.0)
+    yy, xx = np.mgrid[0 : k.height, 0 : k.width]
+    grain = value_noise(np.column_stack([xx.ravel(), yy.ravel()]) / 3.0, int(rng.integers(1 << 30)), octaves=1)
+    img = np.broadcast_to(paper, (k.height, k.width, 3)) * (0.95 + 0.05 * grain.reshape(k.height, k.width, 1))
+    ink = scene.post["line_gray"]
+    return np.where(edges[..., None], ink, img)
+
+
+def _post(scene: Scene, img: np.ndarray) -> np.ndarray:
+    """Camera effects on linear RGB (H, W, 3) -> sRGB uint8 (JPEG comes on saving)."""
+    from scipy.ndimage import gaussian_filter
+
+    p = scene.post
+    img = img * p["exposure"] * np.asarray(p["white_balance"])
+    if p["blur"] > 0:
+        img = gaussian_filter(img, sigma=(p["blur"], p["blur"], 0))
+    out = linear_to_srgb(img)
+    if p["noise"] > 0:
+        out = out + np.random.default_rng(scene.seed).normal(0, p["noise"], out.shape)
+    return np.round(np.clip(out, 0, 1) * 255).astype(np.uint8)
+
+
+def instance_masks(scene: Scene, rendered: SceneRender, rng: np.random.Generator, min_pixels: int) -> list[dict]:
+    """Instances in the mask-directory convention, numbered per class in shuffled order.
+
+    A body mask is every visible pixel of its part (its visible profile included); a
+    profile mask is the visible pixels of one end cap. Instances with fewer than
+    ``min_pixels`` visible pixels are left out (and listed as hidden in scene.json).
+    """
+    found = []
+    for i, p in enumerate(scene.graph.parts):
+        kind = "cylinder" if p.kind is PartKind.CYLINDER else "cuboid"
+        body = rendered.part == i
+        found.append({"class": f"{kind}_body", "part": p.name, "cap": None, "mask": body})
+        for cap, reg in (("start", Region.START_CAP), ("end", Region.END_CAP)):
+            found.append({"class": f"{kind}_profile", "part": p.name, "cap": cap, "mask": body & (rendered.region == reg)})
+    for inst in found:
+        inst["pixels"] = int(inst["mask"].sum())
+    visible = [x for x in found if x["pixels"] >= min_pixels]
+    for cls in ("cylinder_body", "cylinder_profile", "cuboid_body", "cuboid_profile"):
+        members = [x for x in visible if x["class"] == cls]
+        for number, idx in enumerate(rng.permutation(len(members))):
+            members[idx]["file"] = f"{cls}_{number}.png"
+    return found

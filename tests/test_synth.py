@@ -1,0 +1,150 @@
+"""The synthetic data engine: ground truth that agrees with itself, determinism, resume."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from autosweep_cad.build import build_model
+from autosweep_cad.graph import load_graph
+from recognition.preview import graph_mesh
+from recognition.render import Intrinsics, rasterize, world_to_camera
+from recognition.synth.engine import SynthConfig, generate, write_scene
+from recognition.synth.families import FAMILIES, draw_object
+
+SIZE = 128
+
+
+def _scene(tmp_path: Path, family: str, clutter: bool, index: int = 0) -> Path:
+    cfg = SynthConfig(count=1, seed=11, size=SIZE, families=(family,), clutter=clutter)
+    write_scene(cfg, index, tmp_path)
+    return tmp_path / f"scene_{index:06d}"
+
+
+def _masks(scene_dir: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    meta = json.loads((scene_dir / "scene.json").read_text())
+    masks = {e["file"]: np.asarray(Image.open(scene_dir / e["file"])) >= 128 for e in meta["instances"] if e["file"]}
+    return meta, masks
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = (a | b).sum()
+    return 1.0 if union == 0 else float((a & b).sum() / union)
+
+
+def _project_graph(scene_dir: Path) -> tuple[tuple[str, ...], np.ndarray]:
+    """Re-project the stored part graph through its stored camera: a part index map."""
+    g = load_graph(scene_dir / "parts.json")
+    mesh = graph_mesh(g)
+    cam = g.camera
+    k = Intrinsics(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+    r = rasterize(world_to_camera(mesh.vertices, cam.world_from_camera), mesh.faces, k)
+    return g.names, np.where(r.hit, mesh.part_of_face[np.maximum(r.face, 0)], -1)
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_ground_truth_is_self_consistent(family, tmp_path):
+    d = _scene(tmp_path, family, clutter=False)
+    meta, masks = _masks(d)
+    names, projected = _project_graph(d)
+    gt = np.load(d / "gt.npz")
+    k = Intrinsics(SIZE, SIZE, *[json.loads((d / "parts.json").read_text())["camera"][x] for x in ("fx", "fy", "cx", "cy")])
+    r = rasterize(gt["vertices"], gt["faces"], k)
+    mesh_part_map = np.where(r.hit, gt["face_part"][np.maximum(r.face, 0)], -1)
+    bodies = [e for e in meta["instances"] if e["file"] and e["class"].endswith("_body")]
+    assert bodies, "every scene shows at least one body"
+    for e in bodies:
+        i = names.index(e["part"])
+        # The part graph through its camera, and the stored camera-frame mesh, both
+        # reproduce the body mask.
+        assert _iou(masks[e["file"]], projected == i) >= 0.99, e
+        assert _iou(masks[e["file"]], mesh_part_map == i) >= 0.99, e
+    for e in meta["instances"]:
+        if e["file"] and e["class"].endswith("_profile"):
+            body = next(b for b in bodies if b["part"] == e["part"])
+            assert (masks[e["file"]] & ~masks[body["file"]]).sum() == 0, "profile inside its body"
+    # Depth is where the object is, and only there.
+    assert ((gt["depth"] > 0) == (gt["part"] >= 0)).all()
+    # The true graph builds to valid solids.
+    model = build_model(load_graph(d / "parts.json"))
+    assert all(bp.solid.is_valid for bp in model.parts)
+
+
+def test_masks_with_clutter_stay_inside_the_projection(tmp_path):
+    for i, family in enumerate(["mug", "box", "vase", "table"]):
+        d = _scene(tmp_path, family, clutter=True, index=i)
+        meta, masks = _masks(d)
+        names, projected = _project_graph(d)
+        for e in meta["instances"]:
+            if e["file"] and e["class"].endswith("_body"):
+                m = masks[e["file"]]
+                assert (m & (projected != names.index(e["part"]))).sum() == 0
+
+
+def test_profile_numbers_do_not_reveal_the_pairing(tmp_path):
+    # Over a few multi-part scenes, profile k does not simply belong to body k.
+    matches = total = 0
+    for i in range(6):
+        d = _scene(tmp_path, "stacked", clutter=False, index=i)
+        meta, _ = _masks(d)
+        body_no = {e["part"]: e["file"] for e in meta["instances"] if e["file"] and e["class"].endswith("body")}
+        for e in meta["instances"]:
+            if e["file"] and e["class"].endswith("profile") and e["part"] in body_no:
+                total += 1
+                matches += e["file"].rsplit("_", 1)[1] == body_no[e["part"]].rsplit("_", 1)[1]
+    assert total >= 6 and matches < total
+
+
+def test_scenes_are_deterministic_and_resume(tmp_path):
+    cfg = SynthConfig(count=3, seed=5, size=64, workers=1)
+    generate(cfg, tmp_path / "a", progress=False)
+    generate(cfg, tmp_path / "b", progress=False)
+    for name in ("scene_000000", "scene_000002"):
+        for f in ("image.jpg", "parts.json", "edges.png"):
+            assert (tmp_path / "a" / name / f).read_bytes() == (tmp_path / "b" / name / f).read_bytes()
+    # Resume: a kept scene is not rewritten, a missing one is made again, identically.
+    kept = (tmp_path / "a" / "scene_000000" / "image.jpg").stat().st_mtime_ns
+    before = (tmp_path / "a" / "scene_000001" / "image.jpg").read_bytes()
+    import shutil
+
+    shutil.rmtree(tmp_path / "a" / "scene_000001")
+    generate(cfg, tmp_path / "a", progress=False)
+    assert (tmp_path / "a" / "scene_000000" / "image.jpg").stat().st_mtime_ns == kept
+    assert (tmp_path / "a" / "scene_000001" / "image.jpg").read_bytes() == before
+    index = json.loads((tmp_path / "a" / "index.json").read_text())
+    assert index["count"] == 3 and index["scenes"][1] == "scene_000001"
+
+
+def test_parallel_workers_make_the_same_set(tmp_path):
+    one = SynthConfig(count=4, seed=9, size=64, workers=1)
+    two = SynthConfig(count=4, seed=9, size=64, workers=2)
+    generate(one, tmp_path / "one", progress=False)
+    generate(two, tmp_path / "two", progress=False)
+    for i in range(4):
+        a = (tmp_path / "one" / f"scene_{i:06d}" / "image.jpg").read_bytes()
+        b = (tmp_path / "two" / f"scene_{i:06d}" / "image.jpg").read_bytes()
+        assert a == b
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_every_family_draws_valid_varied_objects(family):
+    rng = np.random.default_rng(3)
+    graphs = [draw_object(rng, family) for _ in range(3)]
+    assert len({g.to_json() for g in graphs}) == 3
+    for g in graphs:
+        for p in g.parts:
+            assert min(p.scales) > 0
+            assert min(pt[2] for pt in p.trajectory.points) >= -1e-9, "objects stand on the XY plane"
+
+
+def test_bad_config_is_refused():
+    from autosweep_cad.errors import BadInputError
+
+    with pytest.raises(BadInputError, match="unknown family 'spaceship'"):
+        SynthConfig(count=1, families=("spaceship",)).check()
+    with pytest.raises(BadInputError, match="N: must be at least 1"):
+        SynthConfig(count=0).check()
