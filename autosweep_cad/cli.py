@@ -16,12 +16,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
-from .errors import AutosweepError, ExitCode
+from .errors import AutosweepError, BadInputError, ExitCode
 
 EPILOG = """\
 examples:
   autosweep build samples/mug.json -o out/mug     build a part graph into STEP/STL/3MF/GLB
   autosweep build samples/tap.json -o out/tap --formats step,stl
+  autosweep run photo.jpg --masks masks/ -o out/p  photo + part masks -> editable CAD
   autosweep synth 200 -o data/bench --seed 7       render 200 synthetic scenes with ground truth
 
 exit status: 0 done, 1 internal error, 2 bad input, 3 nothing found
@@ -77,6 +78,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser(
+        "run",
+        help="photo + part masks -> part graph -> CAD (the AutoSweep modeling stage)",
+        description="Recover every part of the object in PHOTO from its part masks and write "
+        "model.step, model.stl, model.3mf, model.glb, parts.json, overlay.png and masks/.",
+        epilog="examples:\n  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
+        "  autosweep run photo.jpg --masks labels.json --fov 45 -o out/photo --size 120\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("photo", type=Path, metavar="PHOTO", help="the photograph (JPEG, PNG, WebP, TIFF, BMP)")
+    p.add_argument("--masks", type=Path, required=True, metavar="DIR", help="folder of <class>_<k>.png masks, or a COCO .json")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
+    cam = p.add_mutually_exclusive_group()
+    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known")
+    cam.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees, if known")
+    p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of the model in mm (default 100)")
+    _common(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
         "synth",
         help="render synthetic scenes with ground truth (training and evaluation data)",
         description="Render N procedural objects in randomized scenes, each with its photo, "
@@ -118,6 +138,25 @@ def cmd_build(args: argparse.Namespace) -> int:
     _say(args, f"built {len(model.parts)} part(s) of '{graph.name}' in {t1 - t0:.2f} s, exported in {t2 - t1:.2f} s")
     for path in written:
         _say(args, f"  {path}")
+    return ExitCode.OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import math
+
+    from recognition.run import run_with_masks
+
+    if args.size is not None and not (0 < args.size < 1e5) or not math.isfinite(args.size):
+        raise BadInputError("--size", f"must be a positive length in mm (got {args.size})")
+    if args.focal_px is not None and not (args.focal_px > 0 and math.isfinite(args.focal_px)):
+        raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
+    if args.fov is not None and not 1 <= args.fov <= 170:
+        raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
+    report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size)
+    for w in report.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
+    _say(args, f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {'estimated' if report.focal_estimated else 'given'}; {stages})")
     return ExitCode.OK
 
 

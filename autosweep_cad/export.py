@@ -29,7 +29,7 @@ from .errors import ExportError
 from .mesh import TriMesh, mesh_part
 from .staging import staged_dir
 
-__all__ = ["Format", "write_step", "write_stl", "write_3mf", "write_glb", "write_outputs", "mesh_model"]
+__all__ = ["Format", "write_step", "write_stl", "write_3mf", "write_glb", "write_into", "write_outputs", "mesh_model"]
 
 DEFAULT_GREY = "#B4B4B4"
 
@@ -178,24 +178,28 @@ def write_glb(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None
         raise ExportError(str(path), f"cannot write GLB ({err.strerror})") from err
 
 
+def write_into(model: Model, folder: Path, formats: Iterable[Format] = tuple(Format)) -> list[str]:
+    """Write the chosen files into ``folder`` (a staging folder); returns their names."""
+    formats = list(formats)
+    meshes = mesh_model(model) if {Format.STL, Format.THREEMF, Format.GLB} & set(formats) else []
+    colors = [bp.part.color for bp in model.parts]
+    for fmt in formats:
+        target = folder / FILENAMES[fmt]
+        if fmt is Format.STEP:
+            write_step(model, target)
+        elif fmt is Format.STL:
+            write_stl(meshes, target, title=model.graph.name)
+        elif fmt is Format.THREEMF:
+            write_3mf(meshes, colors, target, title=model.graph.name)
+        elif fmt is Format.GLB:
+            write_glb(meshes, colors, target)
+        elif fmt is Format.GRAPH:
+            target.write_text(model.graph.to_json())
+    return [FILENAMES[f] for f in formats]
+
+
 def write_outputs(model: Model, out_dir: Path, formats: Iterable[Format] = tuple(Format)) -> list[Path]:
     """Write the chosen files into ``out_dir`` atomically; returns their final paths."""
-    formats = list(formats)
-    written = []
     with staged_dir(Path(out_dir)) as stage:
-        meshes = mesh_model(model) if {Format.STL, Format.THREEMF, Format.GLB} & set(formats) else []
-        colors = [bp.part.color for bp in model.parts]
-        for fmt in formats:
-            target = stage / FILENAMES[fmt]
-            if fmt is Format.STEP:
-                write_step(model, target)
-            elif fmt is Format.STL:
-                write_stl(meshes, target, title=model.graph.name)
-            elif fmt is Format.THREEMF:
-                write_3mf(meshes, colors, target, title=model.graph.name)
-            elif fmt is Format.GLB:
-                write_glb(meshes, colors, target)
-            elif fmt is Format.GRAPH:
-                target.write_text(model.graph.to_json())
-            written.append(Path(out_dir) / FILENAMES[fmt])
-    return written
+        names = write_into(model, stage, formats)
+    return [Path(out_dir) / n for n in names]

@@ -88,3 +88,31 @@ def render_graph(graph: PartGraph, camera: Camera | None = None, *, background=(
     if supersample > 1:
         img = img.reshape(h // supersample, supersample, w // supersample, supersample, 3).mean(axis=(1, 3))
     return np.round(img * 255).astype(np.uint8)
+
+
+def model_silhouette(graph: PartGraph, camera: Camera | None = None) -> np.ndarray:
+    """(H, W) bool: where the model covers the image through ``camera`` (default: its own)."""
+    camera = camera or graph.camera
+    if camera is None:
+        raise ValueError("the graph has no camera")
+    _, _, r = _rasterize_graph(graph, camera)
+    return r.hit
+
+
+def overlay(photo: np.ndarray, graph: PartGraph, masks: list[tuple[str, np.ndarray]]) -> np.ndarray:
+    """The photo with the masks tinted over it and the model's outline drawn in.
+
+    ``masks`` : (class name, (H, W) bool) pairs. Bodies are tinted red (cylinders) or blue
+    (cuboids), profiles yellow; the model's silhouette outline is green.
+    """
+    from scipy.ndimage import binary_dilation
+
+    tint = {"cylinder_body": (230, 60, 50), "cuboid_body": (50, 120, 235), "cylinder_profile": (250, 220, 0), "cuboid_profile": (0, 230, 200)}
+    out = photo.astype(float).copy()
+    for cls, m in sorted(masks, key=lambda x: x[0].endswith("profile")):
+        out[m] = 0.6 * out[m] + 0.4 * np.array(tint.get(cls, (255, 255, 255)))
+    sil = model_silhouette(graph)
+    width = max(1, round(max(photo.shape[:2]) / 400))
+    edge = binary_dilation(sil, iterations=width) & ~binary_dilation(~sil, iterations=0 if False else 1) if False else (binary_dilation(sil, iterations=width) ^ sil)
+    out[edge] = (40, 255, 60)
+    return np.round(out).astype(np.uint8)

@@ -1,0 +1,484 @@
+"""Photo + part masks -> part graph: the AutoSweep modeling stage (paper §5), end to end.
+
+1. :mod:`recognition.labelling` pairs profiles with bodies.
+2. :mod:`recognition.profile_fit` fits each profile's 3D circle or rectangle.
+3. :mod:`recognition.axis` finds each body's axis (straight, or a pruned skeleton).
+4. :mod:`recognition.sweep` fits the per-frame sizes along it.
+5. Profile-less bodies (handles) are lifted onto their parent's axis plane.
+
+The focal length, when not given, is searched over the field of view: the model is
+fitted for each candidate and the one whose silhouette best matches the body masks wins
+(a rectangle's vanishing points give it directly when they are finite). The result is
+placed in the part graph's world frame: Z along the first body's outward profile normal
+(up for an object seen from above its top), base on the XY plane, scaled so the largest
+dimension is ``size_mm``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autosweep_cad.errors import AutosweepError, BadInputError, ExitCode
+from autosweep_cad.graph import (
+    Camera,
+    Circle,
+    CurveKind,
+    Part,
+    PartGraph,
+    PartKind,
+    Rectangle,
+    Trajectory,
+    TrajectoryPlane,
+)
+
+from . import axis as axis_mod
+from .labelling import label_instances
+from .masks import Instance, MaskSet
+from .profile_fit import REFERENCE_DEPTH, Circle3D, Intrinsics, Rect3D, circle_candidates, fit_ellipse, fit_quad, focal_from_quad, rectangle_from_quad
+from .sweep import SweptAxis, sweep_axis
+
+__all__ = ["ModelingResult", "model_from_masks", "DEFAULT_SIZE_MM", "FOV_RANGE_DEG", "NothingFoundError"]
+
+DEFAULT_SIZE_MM = 100.0
+FOV_RANGE_DEG = (20.0, 80.0)
+FOV_STEPS = 9
+#: Masks are searched for the focal length at this resolution (long side, pixels).
+SEARCH_PX = 128
+TRAJECTORY_POINTS = 24
+#: Masks are fitted at this resolution (long side, pixels) at most; the 3D result is the
+#: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
+WORK_PX = 512
+
+
+class NothingFoundError(AutosweepError):
+    exit_code = ExitCode.NOTHING_FOUND
+
+
+@dataclass
+class _Fitted:
+    body: Instance
+    kind: PartKind
+    swept: SweptAxis
+    ref: np.ndarray  # section orientation reference (plane normal of the trajectory)
+    straight: bool
+    profile: Circle3D | Rect3D | None
+    parent: str | None = None
+
+
+@dataclass(frozen=True)
+class ModelingResult:
+    graph: PartGraph
+    focal_px: float
+    focal_estimated: bool
+    warnings: tuple[str, ...]
+    seconds: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------- one body
+
+
+def _choose_circle(cands: list[Circle3D], body: np.ndarray, k: Intrinsics) -> tuple[Circle3D, np.ndarray]:
+    """The candidate whose axis (into the body) points, in the image, at the body's mass."""
+    ys, xs = np.nonzero(body)
+    centroid = np.array([xs.mean(), ys.mean()]) + 0.5
+    best, best_err, best_dir = cands[0], math.inf, -cands[0].normal
+    for c in cands:
+        a = -c.normal  # into the body
+        p0, p1 = k.project(np.array([c.centre, c.centre + a * c.radius]))
+        d = p1 - p0
+        want = centroid - p0
+        if np.linalg.norm(d) < 1e-9 or np.linalg.norm(want) < 1e-9:
+            err = 0.0
+        else:
+            err = math.acos(np.clip(d @ want / (np.linalg.norm(d) * np.linalg.norm(want)), -1, 1))
+        if err < best_err:
+            best, best_err, best_dir = c, err, a
+    return best, best_dir
+
+
+def _line_exit(mask: np.ndarray, k: Intrinsics, start: np.ndarray, direction: np.ndarray, length: float) -> float:
+    """Largest t in [0, length] with start + t * direction projecting inside the mask
+    (walking from the start while inside)."""
+    h, w = mask.shape
+    ts = np.linspace(0, length, 400)
+    p = k.project(start + np.outer(ts, direction))
+    xi, yi = np.floor(p[:, 0]).astype(int), np.floor(p[:, 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    inside = np.zeros(len(ts), dtype=bool)
+    inside[ok] = mask[yi[ok], xi[ok]]
+    first_in = np.flatnonzero(inside)
+    if first_in.size == 0:
+        return 0.0
+    i = first_in[0]
+    while i + 1 < len(ts) and inside[i + 1]:
+        i += 1
+    return float(ts[i])
+
+
+def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsics) -> _Fitted:
+    """A body capped by a visible profile: fit the profile, the axis and the sweep."""
+    cyl = body.cls.is_cylinder
+    if cyl:
+        circle, a = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
+        start, size0, half, normal = circle.centre, circle.radius, None, circle.normal
+        prof: Circle3D | Rect3D = circle
+    else:
+        rect = rectangle_from_quad(fit_quad(profile.mask, profile.source), k)
+        normal = rect.normal
+        a = -normal
+        start, size0, half = rect.centre, 1.0, (rect.width / 2, rect.height / 2)
+        prof = rect
+    # Reference for the section frame / trajectory plane: faces the camera, orthogonal to a.
+    view = start / np.linalg.norm(start)
+    ref = view - (view @ a) * a
+    if np.linalg.norm(ref) < 1e-6:
+        ref = np.cross(a, [1.0, 0, 0])
+    ref /= np.linalg.norm(ref)
+    if not cyl:
+        ref = prof.v if isinstance(prof, Rect3D) else ref
+    start2 = k.project(start[None])[0]
+    path2 = axis_mod.skeleton_path(union, start2)
+    # The skeleton inside the profile runs into its corners: start at the profile's centre.
+    if len(path2):
+        h, w = profile.mask.shape
+        xi = np.clip(path2[:, 0].astype(int), 0, w - 1)
+        yi = np.clip(path2[:, 1].astype(int), 0, h - 1)
+        outside = ~profile.mask[yi, xi]
+        if outside.any():
+            path2 = path2[np.argmax(outside) :]
+        path2 = np.vstack([start2, path2])
+    u2 = k.project(np.array([start, start + a * size0]))
+    straight = len(path2) < 4 or axis_mod.follows_line(path2, start2, u2[1] - u2[0])
+    kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
+    straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a, ref, size0, half), ref, True, prof)
+    if straight:
+        return straight_fit
+    # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
+    # runs across it), so keep the curved reading only if it explains the mask better.
+    path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
+    rays = k.ray(path2)
+    pts3 = rays * ((ref @ start) / (rays @ ref))[:, None]
+    pts3[0] = start
+    curved_fit = _Fitted(body, kind, sweep_axis(pts3, union, k, ref=ref, size0=size0, half=half), ref, False, prof)
+    if _silhouette_iou([curved_fit], k, union) > _silhouette_iou([straight_fit], k, union):
+        return curved_fit
+    return straight_fit
+
+
+def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
+    """Sweep along the profile's normal, ending where the projected end cap meets the mask."""
+    from .sweep import _section
+
+    scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
+    t_exit = _line_exit(union, k, start, a, scale_len)
+    axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])
+    swept = sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half)
+    end = swept.centres[-1]
+    d2 = k.project(np.array([end, end + a]))
+    px_per_unit = float(np.linalg.norm(d2[1] - d2[0]))
+    u2 = (d2[1] - d2[0]) / max(px_per_unit, 1e-12)
+    sec = k.project(end + swept.sizes[-1] * (_section(end, a, ref, half) - end))
+    depth_px = float(((sec - d2[0]) @ u2).max())
+    t_end = max(t_exit - depth_px / max(px_per_unit, 1e-12), 0.05 * t_exit)
+    return sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
+
+
+
+
+def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
+    """A profile-less body: its skeleton lifted onto the parent's axis plane."""
+    pc = parent.swept.centres
+    axis_dir = pc[-1] - pc[0]
+    axis_dir /= np.linalg.norm(axis_dir)
+    plane_n = parent.ref
+    ys, xs = np.nonzero(body.mask)
+    start = np.array([xs.mean(), ys.mean()])
+    parent2 = k.project(pc)
+    # Start the skeleton at its end nearest the parent's axis.
+    path2 = axis_mod.skeleton_path(body.mask, parent2[len(parent2) // 2])
+    if len(path2) < 4:
+        return None
+    path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
+    rays = k.ray(path2)
+    pts3 = rays * ((plane_n @ pc[0]) / (rays @ plane_n))[:, None]
+    # Radius: half the mask width at the middle of the path, as a circle at that depth.
+    mid = len(path2) // 2
+    from .sweep import _mask_run
+
+    d2 = path2[min(mid + 1, len(path2) - 1)] - path2[mid - 1]
+    d2 /= max(np.linalg.norm(d2), 1e-12)
+    run = _mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
+    width_px = (run[1] - run[0]) if run else 4.0
+    r0 = 0.5 * width_px * pts3[mid, 2] / k.f
+    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
+    # The first frame was pinned to r0; use the fitted mid value at both ends instead.
+    sizes = swept.sizes.copy()
+    sizes[0] = sizes[1]
+    _ = start
+    return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, None, parent=parent.body.name)
+
+
+def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list[_Fitted]:
+    fitted: dict[str, _Fitted] = {}
+    for body in masks.bodies:
+        profs = labels.profiles_of[body.name]
+        if not profs:
+            continue
+        prof = max(profs, key=lambda p: p.area)
+        if len(profs) > 1:
+            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest ({prof.name})")
+        union = body.mask | prof.mask
+        try:
+            fitted[body.name] = _fit_body(body, prof, union, k)
+        except BadInputError as err:  # a degenerate profile: model the body without it
+            warnings.append(f"{err}; {body.name} modeled as a profile-less part")
+    for body in masks.bodies:
+        if body.name in fitted:
+            continue
+        parent = labels.parent_of.get(body.name)
+        if parent is None:
+            parent = _nearest_fitted(body, fitted, masks.height)
+        if parent is None or parent not in fitted:
+            warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
+            continue
+        h = _fit_handle(body, fitted[parent], k)
+        if h is None:
+            warnings.append(f"{body.name}: too small to find an axis; skipped")
+            continue
+        fitted[body.name] = h
+    return list(fitted.values())
+
+
+def _nearest_fitted(body: Instance, fitted: dict[str, _Fitted], height: int) -> str | None:
+    from scipy.ndimage import distance_transform_edt
+
+    if not fitted:
+        return None
+    dist = distance_transform_edt(~body.mask)
+    gaps = {name: float(dist[f.body.mask].min()) for name, f in fitted.items()}
+    name = min(gaps, key=gaps.get)
+    return name if gaps[name] <= 0.03 * height else None
+
+
+# ----------------------------------------------------------------------------- focal search
+
+
+def _silhouette_iou(fitted: list[_Fitted], k: Intrinsics, target: np.ndarray) -> float:
+    from .render import Intrinsics as RK
+    from .render import rasterize
+
+    verts, faces, off = [], [], 0
+    for f in fitted:
+        v, fc = _tube_mesh(f)
+        verts.append(v)
+        faces.append(fc + off)
+        off += len(v)
+    h, w = target.shape
+    r = rasterize(np.concatenate(verts), np.concatenate(faces), RK(w, h, k.f, k.f, k.cx, k.cy))
+    inter = (r.hit & target).sum()
+    union = (r.hit | target).sum()
+    return float(inter / max(union, 1))
+
+
+def _tube_mesh(f: _Fitted, m: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A quick closed mesh of a fitted sweep in the camera frame (for scoring)."""
+    from .sweep import _section
+
+    half = None
+    if isinstance(f.profile, Rect3D):
+        half = (f.profile.width / 2, f.profile.height / 2)
+    rings = [c + s * (_section(c, t, f.ref, half, m) - c) for c, t, s in zip(f.swept.centres, f.swept.tangents, f.swept.sizes)]
+    ring_n = len(rings[0])
+    v = np.concatenate(rings + [f.swept.centres[[0, -1]]])
+    kk = len(rings)
+    idx = np.arange(kk * ring_n).reshape(kk, ring_n)
+    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
+    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
+    side = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    s0, s1 = kk * ring_n, kk * ring_n + 1
+    cap0 = np.column_stack([np.full(ring_n, s0), np.roll(idx[0], -1), idx[0]])
+    cap1 = np.column_stack([np.full(ring_n, s1), idx[-1], np.roll(idx[-1], -1)])
+    faces = np.concatenate([side, cap0, cap1])
+    # Both windings: the scorer culls back faces and this mesh's orientation varies.
+    return v, np.concatenate([faces, faces[:, ::-1]])
+
+
+def _downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
+    from .masks import Instance as I
+
+    scale = px / max(masks.width, masks.height)
+    if scale >= 1:
+        return masks, 1.0
+    from PIL import Image
+
+    w, h = max(8, round(masks.width * scale)), max(8, round(masks.height * scale))
+    inst = tuple(I(i.cls, i.number, np.asarray(Image.fromarray(i.mask.astype(np.uint8) * 255).resize((w, h), Image.BILINEAR)) >= 128, i.source) for i in masks.instances)
+    inst = tuple(i for i in inst if i.mask.any())
+    return MaskSet(w, h, inst, masks.warnings), w / masks.width
+
+
+def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
+    """Focal length (pixels, at full resolution) that best explains the masks."""
+    # Rectangles first: orthogonal vanishing directions fix f directly.
+    rect_f = []
+    for body in masks.bodies:
+        for p in labels.profiles_of[body.name]:
+            if not p.cls.is_cylinder:
+                try:
+                    f = focal_from_quad(fit_quad(p.mask, p.source), cx, cy)
+                except BadInputError:
+                    f = None
+                if f is not None:
+                    fov = 2 * math.degrees(math.atan(0.5 * masks.height / f))
+                    if FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1]:
+                        rect_f.append(f)
+    if rect_f:
+        return float(np.median(rect_f))
+    small, scale = _downsample(masks, SEARCH_PX)
+    small_labels = label_instances(small)
+    target = np.zeros((small.height, small.width), dtype=bool)
+    for b in small.bodies:
+        target |= b.mask
+    for p in small.profiles:
+        target |= p.mask
+
+    def score(fov: float) -> float:
+        f = 0.5 * small.height / math.tan(math.radians(fov) / 2)
+        k = Intrinsics(f, small.width / 2, small.height / 2)
+        try:
+            fitted = _fit_all(small, small_labels, k, [])
+        except (BadInputError, ValueError, np.linalg.LinAlgError):
+            return -1.0
+        return _silhouette_iou(fitted, k, target) if fitted else -1.0
+
+    grid = np.linspace(*FOV_RANGE_DEG, FOV_STEPS)
+    scores = [score(fv) for fv in grid]
+    best = int(np.argmax(scores))
+    # Golden-section refinement inside the best cell.
+    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
+    g = (math.sqrt(5) - 1) / 2
+    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+    fa, fb = score(a), score(b)
+    for _ in range(4):
+        if fa > fb:
+            hi, b, fb = b, a, fa
+            a = hi - g * (hi - lo)
+            fa = score(a)
+        else:
+            lo, a, fa = a, b, fb
+            b = lo + g * (hi - lo)
+            fb = score(b)
+    fov = 0.5 * (lo + hi)
+    return 0.5 * masks.height / math.tan(math.radians(fov) / 2)
+
+
+# ----------------------------------------------------------------------------- world frame
+
+
+def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, size_mm: float, name: str) -> PartGraph:
+    first = next(f for f in fitted if f.profile is not None)
+    up = first.profile.normal.copy()
+    up /= np.linalg.norm(up)
+    x = np.array([1.0, 0, 0]) - up[0] * up
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0, 1.0, 0]) - up[1] * up
+    x /= np.linalg.norm(x)
+    y = np.cross(up, x)
+    basis = np.stack([x, y, up], axis=1)  # columns: world axes in camera coordinates
+    # Sample the surfaces to place and scale the model.
+    surf = np.concatenate([_tube_mesh(f, 16)[0] for f in fitted])
+    local = surf @ basis
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    scale = size_mm / float((hi - lo).max())
+    # World origin: base centre, in camera coordinates (after scaling about the camera).
+    origin_local = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2]])
+    origin_cam = basis @ origin_local * scale
+
+    def world(p: np.ndarray) -> np.ndarray:
+        return (np.atleast_2d(p) * scale - origin_cam) @ basis
+
+    parts = []
+    counters: dict[str, int] = {}
+    names_of: dict[str, str] = {}
+    for f in fitted:
+        stem = "body" if f.parent is None else "handle"
+        if f.kind is PartKind.CUBOID and f.parent is None:
+            stem = "box"
+        n = counters.get(stem, 0)
+        counters[stem] = n + 1
+        names_of[f.body.name] = f"{stem}_{n}"
+    for f in fitted:
+        centres = world(f.swept.centres)
+        plane_n = f.ref @ basis
+        plane_n /= np.linalg.norm(plane_n)
+        # Project the points exactly into the plane (float noise).
+        origin = centres[0]
+        centres = centres - np.outer((centres - origin) @ plane_n, plane_n)
+        if f.straight:
+            pts = centres[[0, -1]]
+            curve = CurveKind.LINE
+        else:
+            idx = np.unique(np.linspace(0, len(centres) - 1, TRAJECTORY_POINTS).round().astype(int))
+            pts = centres[idx]
+            curve = CurveKind.SPLINE
+        sizes = f.swept.sizes
+        scales = tuple(float(s / sizes[0]) for s in sizes)
+        if isinstance(f.profile, Rect3D):
+            profile = Rectangle(float(f.profile.width * scale), float(f.profile.height * scale), 0.0)
+        else:
+            profile = Circle(float(sizes[0] * scale))
+        parts.append(
+            Part(
+                name=names_of[f.body.name],
+                kind=f.kind,
+                profile=profile,
+                trajectory=Trajectory(curve, TrajectoryPlane(tuple(float(c) for c in origin), tuple(float(c) for c in plane_n)), tuple(tuple(float(c) for c in p) for p in pts)),
+                scales=scales,
+                parent=names_of.get(f.parent) if f.parent else None,
+            )
+        )
+    # world_from_camera: p_w = B^T (p_c - O)  =>  R = B^T, t = -B^T O.
+    m = np.eye(4)
+    m[:3, :3] = basis.T
+    m[:3, 3] = -basis.T @ origin_cam
+    cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(tuple(float(v) for v in row) for row in m))
+    return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
+
+
+def model_from_masks(
+    masks: MaskSet,
+    *,
+    focal_px: float | None = None,
+    size_mm: float = DEFAULT_SIZE_MM,
+    name: str = "model",
+) -> ModelingResult:
+    """The modeling stage: validated masks in, a validated part graph out."""
+    t0 = time.perf_counter()
+    full_w, full_h = masks.width, masks.height
+    masks, work_scale = _downsample(masks, WORK_PX)
+    warnings = list(masks.warnings)
+    labels = label_instances(masks)
+    for p in labels.unassigned:
+        warnings.append(f"{p.source}: no body within 3% of the image height; profile skipped")
+    if not any(labels.profiles_of.values()):
+        raise NothingFoundError("masks", "no body has a profile to start from (at least one body needs its visible profile)")
+    t1 = time.perf_counter()
+    cx, cy = masks.width / 2, masks.height / 2
+    estimated = focal_px is None
+    f = estimate_focal(masks, labels, cx, cy) if estimated else float(focal_px) * work_scale
+    t2 = time.perf_counter()
+    k = Intrinsics(f, cx, cy)
+    fitted = _fit_all(masks, labels, k, warnings)
+    if not fitted:
+        raise NothingFoundError("masks", "no part could be modeled")
+    t3 = time.perf_counter()
+    # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
+    f = f / work_scale
+    graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name)
+    t4 = time.perf_counter()
+    seconds = {"labelling": t1 - t0, "focal": t2 - t1, "fit": t3 - t2, "graph": t4 - t3}
+    return ModelingResult(graph, f, estimated, tuple(warnings), seconds)

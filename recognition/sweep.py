@@ -1,0 +1,159 @@
+"""Sweeping (paper §5.4): frames along the 3D axis, per-frame size fitted to the mask.
+
+Frames are placed uniformly along the lifted 3D axis. For each frame the cross-section
+(circle or rectangle, perpendicular to the axis) is projected, and its size is the one
+whose projected extent across the projected axis matches the mask's extent on the same
+line. Near the far end the body's outline is the end cap's arc, not the sides; there the
+size is held at its last side value, and the end itself is placed where the projected
+end cap reaches the mask's end. Sizes and centres are then Laplacian-smoothed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .profile_fit import Intrinsics
+
+__all__ = ["SweptAxis", "sweep_axis", "FRAMES", "laplacian_smooth"]
+
+FRAMES = 40
+SMOOTH_ITERATIONS = 3
+SMOOTH_WEIGHT = 0.3
+
+
+@dataclass(frozen=True)
+class SweptAxis:
+    """A swept part in the camera frame: ``centres`` (m, 3), ``tangents`` (m, 3) and
+    ``sizes`` (m,), the section's scale relative to ``sizes[0]`` (or radius in mm-units)."""
+
+    centres: np.ndarray
+    tangents: np.ndarray
+    sizes: np.ndarray
+
+
+def laplacian_smooth(values: np.ndarray, iterations: int = SMOOTH_ITERATIONS, weight: float = SMOOTH_WEIGHT) -> np.ndarray:
+    v = values.astype(float).copy()
+    for _ in range(iterations):
+        inner = v[1:-1] + weight * (0.5 * (v[:-2] + v[2:]) - v[1:-1])
+        v[1:-1] = inner
+    return v
+
+
+def _section(centre: np.ndarray, tangent: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32) -> np.ndarray:
+    """Points of a unit-size section: a circle (half None) or a rectangle of half-sizes."""
+    u = ref - (ref @ tangent) * tangent
+    u /= np.linalg.norm(u)
+    v = np.cross(tangent, u)
+    if half is None:
+        t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+        return centre + np.outer(np.cos(t), u) + np.outer(np.sin(t), v)
+    hu, hv = half
+    corners = np.array([[-hu, -hv], [hu, -hv], [hu, hv], [-hu, hv]])
+    return centre + corners[:, :1] * u + corners[:, 1:] * v
+
+
+def _mask_run(mask: np.ndarray, origin: np.ndarray, direction: np.ndarray, step: float = 0.5) -> tuple[float, float] | None:
+    """Extent (neg, pos) of the mask run along ``direction`` through ``origin`` (pixels)."""
+    h, w = mask.shape
+    span = float(np.hypot(h, w))
+    s = np.arange(-span, span, step)
+    pts = origin + np.outer(s, direction)
+    xi, yi = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    inside = np.zeros(len(s), dtype=bool)
+    inside[ok] = mask[yi[ok], xi[ok]]
+    mid = len(s) // 2
+    # Start from the sample nearest the origin that is inside.
+    idx = np.flatnonzero(inside)
+    if idx.size == 0:
+        return None
+    c = idx[np.argmin(np.abs(idx - mid))]
+    if abs(c - mid) * step > 3:
+        return None
+    lo = c
+    while lo > 0 and inside[lo - 1]:
+        lo -= 1
+    hi = c
+    while hi < len(s) - 1 and inside[hi + 1]:
+        hi += 1
+    return float(s[lo] - step / 2), float(s[hi] + step / 2)
+
+
+def sweep_axis(
+    axis: np.ndarray,
+    mask: np.ndarray,
+    k: Intrinsics,
+    *,
+    ref: np.ndarray,
+    size0: float,
+    half: tuple[float, float] | None = None,
+    frames: int = FRAMES,
+    hold_end: bool = True,
+) -> SweptAxis:
+    """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
+
+    ``ref`` orients the section (a direction not along the axis); ``size0`` is the
+    section size at the first frame (the profile's radius, or 1 for rectangles scaled
+    from ``half``). The first frame keeps ``size0`` (it is the fitted profile).
+    """
+    from .axis import resample
+
+    pts = resample(axis, frames)
+    tang = np.gradient(pts, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    sizes = np.full(frames, np.nan)
+    sizes[0] = size0
+    c2 = k.project(pts)
+    for i in range(1, frames):
+        d2 = c2[min(i + 1, frames - 1)] - c2[max(i - 1, 0)]
+        if np.linalg.norm(d2) < 1e-9:
+            continue
+        d2 /= np.linalg.norm(d2)
+        across = np.array([-d2[1], d2[0]])
+        run = _mask_run(mask, c2[i], across)
+        if run is None:
+            continue
+        sec = k.project(_section(pts[i], tang[i], ref, half))
+        proj = (sec - c2[i]) @ across
+        extent = proj.max() - proj.min()
+        if extent <= 1e-9:
+            continue
+        # Projected extent is nearly linear in the section size: two fixed-point steps.
+        size = (run[1] - run[0]) / extent
+        sec2 = k.project(pts[i] + size * (_section(pts[i], tang[i], ref, half) - pts[i]))
+        proj2 = (sec2 - c2[i]) @ across
+        size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
+        sizes[i] = size
+    valid = np.isfinite(sizes)
+    if valid.sum() < 2:
+        sizes[:] = size0
+    else:
+        idx = np.arange(frames)
+        sizes = np.interp(idx, idx[valid], sizes[valid])
+    if hold_end:
+        sizes = _hold_end(pts, tang, c2, sizes, k, ref, half)
+    sizes = laplacian_smooth(sizes)
+    sizes[0] = size0
+    return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
+
+
+def _hold_end(pts, tang, c2, sizes, k, ref, half) -> np.ndarray:
+    """Near the end the mask's outline is the end cap's arc: hold the last side size there."""
+    end = len(pts) - 1
+    d2 = c2[end] - c2[end - 1]
+    if np.linalg.norm(d2) < 1e-9:
+        return sizes
+    d2 /= np.linalg.norm(d2)
+    sec = k.project(pts[end] + sizes[end] * (_section(pts[end], tang[end], ref, half) - pts[end]))
+    depth = float(((sec - c2[end]) @ d2).max())
+    along = (c2 - c2[end]) @ d2
+    zone = along > -2.0 * depth
+    if zone.all():
+        return sizes
+    last = int(np.flatnonzero(~zone).max())
+    out = sizes.copy()
+    out[zone] = sizes[last]
+    return out

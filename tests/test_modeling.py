@@ -1,0 +1,190 @@
+"""The modeling stage: masks -> part graph -> CAD, checked against synthetic ground truth."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image, ImageDraw
+
+from autosweep_cad.cli import main
+from autosweep_cad.graph import load_graph
+from recognition.labelling import label_instances
+from recognition.masks import read_masks
+from recognition.modeling import model_from_masks
+from recognition.preview import model_silhouette
+from recognition.synth.engine import SynthConfig, write_scene
+
+
+def _scene(tmp_path: Path, family: str, seed: int, size: int = 256) -> Path:
+    write_scene(SynthConfig(count=1, seed=seed, size=size, families=(family,), clutter=False), 0, tmp_path)
+    return tmp_path / "scene_000000"
+
+
+def _union(masks) -> np.ndarray:
+    u = np.zeros((masks.height, masks.width), dtype=bool)
+    for i in masks.instances:
+        u |= i.mask
+    return u
+
+
+def _iou(a, b) -> float:
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def _cap_in_camera(graph, part) -> np.ndarray:
+    """The top cap's centre of a straight upright part, in the camera frame."""
+    from recognition.render import world_to_camera
+
+    top = max(part.trajectory.points, key=lambda p: p[2])
+    return world_to_camera(np.array([top]), graph.camera.world_from_camera)[0]
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_cylinder_comes_back_with_its_radius(tmp_path, seed):
+    # A single view fixes the model up to a scale about the camera centre, so the radius
+    # is compared as seen from the camera: radius over the distance to the profile centre.
+    d = _scene(tmp_path, "can", seed)
+    truth = load_graph(d / "parts.json")
+    part = truth.parts[0]
+    res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
+    got = res.graph.parts[0]
+    assert got.kind.value == "cylinder" and got.trajectory.curve.value == "line"
+    true_ratio = part.profile.radius * part.scales[-1] / np.linalg.norm(_cap_in_camera(truth, part))
+    got_ratio = got.profile.radius / np.linalg.norm(_cap_in_camera(res.graph, got))
+    assert got_ratio == pytest.approx(true_ratio, rel=0.02)
+    # A regression floor, not the target (the benchmark reports the measured IoU).
+    assert _iou(model_silhouette(res.graph), _union(read_masks(d / "masks"))) >= 0.85
+
+
+def test_cuboid_gives_the_focal_length(tmp_path):
+    d = _scene(tmp_path, "box", 12)
+    truth = load_graph(d / "parts.json")
+    res = model_from_masks(read_masks(d / "masks"))
+    assert res.focal_estimated
+    assert res.focal_px == pytest.approx(truth.camera.fx, rel=0.10)
+    assert res.graph.parts[0].kind.value == "cuboid"
+
+
+def _two_cups(path: Path, swap: bool) -> None:
+    """Two cup silhouettes; the profile numbers deliberately cross the body numbers."""
+    path.mkdir()
+    w, h = 320, 200
+    shapes = {"left": (40, 140), "right": (190, 290)}
+    for k, side in enumerate(["left", "right"]):
+        x0, x1 = shapes[side]
+        body = Image.new("L", (w, h), 0)
+        dr = ImageDraw.Draw(body)
+        dr.rectangle([x0, 50, x1, 170], fill=255)
+        dr.ellipse([x0, 30, x1, 70], fill=255)
+        dr.ellipse([x0, 150, x1, 190], fill=255)
+        body.save(path / f"cylinder_body_{k}.png")
+        prof = Image.new("L", (w, h), 0)
+        ImageDraw.Draw(prof).ellipse([x0, 30, x1, 70], fill=255)
+        prof.save(path / f"cylinder_profile_{(1 - k) if swap else k}.png")
+
+
+def test_labelling_pairs_profiles_with_their_bodies(tmp_path):
+    _two_cups(tmp_path / "m", swap=True)
+    labels = label_instances(read_masks(tmp_path / "m"))
+    assert [p.name for p in labels.profiles_of["cylinder_body_0"]] == ["cylinder_profile_1"]
+    assert [p.name for p in labels.profiles_of["cylinder_body_1"]] == ["cylinder_profile_0"]
+    res = model_from_masks(read_masks(tmp_path / "m"), focal_px=400)
+    assert len(res.graph.parts) == 2
+
+
+def test_handle_attaches_to_its_body(tmp_path):
+    for seed in range(20, 40):  # the first mug whose handle is in view
+        (tmp_path / str(seed)).mkdir()
+        d = _scene(tmp_path / str(seed), "mug", seed)
+        meta = json.loads((d / "scene.json").read_text())
+        if any(e["file"] and e["part"] == "handle_0" for e in meta["instances"]):
+            break
+    else:
+        pytest.fail("no mug with a visible handle in 20 seeds")
+    truth = load_graph(d / "parts.json")
+    res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
+    handles = [p for p in res.graph.parts if p.parent is not None]
+    assert len(handles) == 1 and handles[0].parent == res.graph.parts[0].name
+    assert handles[0].trajectory.curve.value == "spline"
+
+
+def _run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _photo(path: Path, size=(320, 200)) -> Path:
+    Image.new("RGB", size, (120, 130, 140)).save(path)
+    return path
+
+
+def test_run_writes_every_output(tmp_path, capsys):
+    _two_cups(tmp_path / "m", swap=False)
+    photo = _photo(tmp_path / "p.png")
+    code, out, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out", "--fov", "40"], capsys)
+    assert code == 0, err
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["masks", "model.3mf", "model.glb", "model.step", "model.stl", "overlay.png", "parts.json"]
+    g = load_graph(tmp_path / "out" / "parts.json")
+    assert g.camera.width == 320 and g.camera.height == 200
+    assert sorted(p.name for p in (tmp_path / "out" / "masks").iterdir()) == ["cylinder_body_0.png", "cylinder_body_1.png", "cylinder_profile_0.png", "cylinder_profile_1.png"]
+
+
+def test_run_accepts_coco_json(tmp_path, capsys):
+    photo = _photo(tmp_path / "p.png")
+    doc = {"images": [{"id": 1, "width": 320, "height": 200}], "categories": [{"id": 1, "name": "cylinder_body"}, {"id": 2, "name": "cylinder_profile"}], "annotations": []}
+    ring = [(215 + 75 * math.cos(t), 50 + 20 * math.sin(t)) for t in np.linspace(0, 2 * math.pi, 40, endpoint=False)]
+    body = [140, 50, 290, 50, 290, 170, 140, 170]
+    doc["annotations"].append({"id": 1, "image_id": 1, "category_id": 1, "segmentation": [body, [c for p in ring for c in p]]})
+    doc["annotations"].append({"id": 2, "image_id": 1, "category_id": 2, "segmentation": [[c for p in ring for c in p]]})
+    (tmp_path / "labels.json").write_text(json.dumps(doc))
+    code, _, err = _run(["run", photo, "--masks", tmp_path / "labels.json", "-o", tmp_path / "out", "-q"], capsys)
+    assert code == 0, err
+    assert len(load_graph(tmp_path / "out" / "parts.json").parts) == 1
+
+
+BAD_MASKS = {
+    "size_mismatch": (lambda m: Image.new("L", (100, 100), 255).save(m / "cylinder_body_5.png"), "is 100x100 but the photo is 320x200"),
+    "empty_body": (lambda m: Image.new("L", (320, 200), 0).save(m / "cylinder_body_5.png"), "cylinder_body_5.png: is empty"),
+    "bad_name": (lambda m: Image.new("L", (320, 200), 0).save(m / "sphere_0.png"), "name is not <class>_<k>.png"),
+    "two_regions": (lambda m: _two_blobs(m / "cuboid_body_0.png"), "has 2 separate regions"),
+}
+
+
+def _two_blobs(path: Path) -> None:
+    im = Image.new("L", (320, 200), 0)
+    dr = ImageDraw.Draw(im)
+    dr.rectangle([10, 10, 60, 60], fill=255)
+    dr.rectangle([200, 100, 260, 160], fill=255)
+    im.save(path)
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MASKS))
+def test_bad_masks_are_one_line_errors(case, tmp_path, capsys):
+    _two_cups(tmp_path / "m", swap=False)
+    make, expected = BAD_MASKS[case]
+    make(tmp_path / "m")
+    photo = _photo(tmp_path / "p.png")
+    code, _, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and expected in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_profile_without_body_and_unreadable_photo(tmp_path, capsys):
+    (tmp_path / "m").mkdir()
+    Image.new("L", (320, 200), 0).save(tmp_path / "m" / "cylinder_profile_0.png")
+    ImageDraw.Draw(im := Image.new("L", (320, 200), 0)).ellipse([10, 10, 90, 40], fill=255)
+    im.save(tmp_path / "m" / "cylinder_profile_0.png")
+    photo = _photo(tmp_path / "p.png")
+    code, _, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
+    assert code == 2 and "has profile masks but no body mask" in err
+    (tmp_path / "broken.jpg").write_bytes(b"not an image at all")
+    code, _, err = _run(["run", tmp_path / "broken.jpg", "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
+    assert code == 2 and "broken.jpg: not a readable image" in err
+    assert not (tmp_path / "out").exists()
