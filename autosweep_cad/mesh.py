@@ -29,7 +29,7 @@ from .graph import Circle, Part
 if TYPE_CHECKING:
     from build123d import Solid
 
-__all__ = ["Region", "TriMesh", "mesh_part", "mesh_solid", "deflection_for"]
+__all__ = ["Region", "TriMesh", "mesh_part", "mesh_solid", "tube_faces", "deflection_for"]
 
 
 class Region(IntEnum):
@@ -125,15 +125,9 @@ def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
         * (outline[None, :, 0, None] * normals[:, None, :] + outline[None, :, 1, None] * binormal[None, None, :])
     )
     vertices = np.concatenate([rings.reshape(-1, 3), centres[[0, -1]]])
-    idx = np.arange(k * m).reshape(k, m)
-    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
-    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
-    side = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
-    start, end = k * m, k * m + 1
-    cap0 = np.column_stack([np.full(m, start), np.roll(idx[0], -1), idx[0]])
-    cap1 = np.column_stack([np.full(m, end), idx[-1], np.roll(idx[-1], -1)])
-    faces = np.concatenate([side, cap0, cap1])
-    regions = np.concatenate([np.full(len(side), Region.SIDE), np.full(m, Region.START_CAP), np.full(m, Region.END_CAP)])
+    faces = tube_faces(k, m)
+    n_side = 2 * (k - 1) * m
+    regions = np.concatenate([np.full(n_side, Region.SIDE), np.full(m, Region.START_CAP), np.full(m, Region.END_CAP)])
     frac = path.arclength[stations] / path.arclength[-1]
     coords = np.column_stack([
         np.repeat(frac, m), np.tile(np.cos(around), k), np.tile(np.sin(around), k),
@@ -143,6 +137,21 @@ def mesh_part(part: Part, deflection: float | None = None) -> TriMesh:
     if mesh.volume() < 0:  # the outline's winding against the tangent decides; fix it once
         mesh = TriMesh(vertices, faces[:, [0, 2, 1]], mesh.regions, coords)
     return mesh
+
+
+def tube_faces(k: int, m: int) -> np.ndarray:
+    """Triangles of ``k`` rings of ``m`` vertices (ring-major, indices 0..k*m-1) closed by
+    two fans around the centre vertices ``k*m`` (start) and ``k*m + 1`` (end).
+
+    Order: the 2 (k - 1) m side triangles, then m start-cap and m end-cap triangles.
+    """
+    idx = np.arange(k * m).reshape(k, m)
+    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
+    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
+    side = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    cap0 = np.column_stack([np.full(m, k * m), np.roll(idx[0], -1), idx[0]])
+    cap1 = np.column_stack([np.full(m, k * m + 1), idx[-1], np.roll(idx[-1], -1)])
+    return np.concatenate([side, cap0, cap1])
 
 
 def _stations(path, extent: np.ndarray, deflection: float) -> np.ndarray:

@@ -148,6 +148,8 @@ def follows_line(path: np.ndarray, origin: np.ndarray, direction: np.ndarray, tr
     if length <= 1e-9:
         return True
     keep = s <= (1 - trim) * s[-1]
+    if keep.sum() < 2:
+        keep[:] = True
     dev = np.abs((path[keep] - origin) @ normal).max()
     return bool(dev / length < STRAIGHT_DEVIATION)
 

@@ -34,12 +34,23 @@ from autosweep_cad.graph import (
     Trajectory,
     TrajectoryPlane,
 )
+from autosweep_cad.mesh import tube_faces
 
 from . import axis as axis_mod
 from .labelling import label_instances
 from .masks import Instance, MaskSet
-from .profile_fit import REFERENCE_DEPTH, Circle3D, Intrinsics, Rect3D, circle_candidates, fit_ellipse, fit_quad, focal_from_quad, rectangle_from_quad
-from .sweep import SweptAxis, sweep_axis
+from .profile_fit import (
+    REFERENCE_DEPTH,
+    Circle3D,
+    Intrinsics,
+    Rect3D,
+    circle_candidates,
+    fit_ellipse,
+    fit_quad,
+    focal_from_quad,
+    rectangle_from_quad,
+)
+from .sweep import SweptAxis, mask_run, section_points, sweep_axis
 
 __all__ = ["ModelingResult", "model_from_masks", "DEFAULT_SIZE_MM", "FOV_RANGE_DEG", "NothingFoundError"]
 
@@ -130,7 +141,8 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
         rect = rectangle_from_quad(fit_quad(profile.mask, profile.source), k)
         normal = rect.normal
         a = -normal
-        start, size0, half = rect.centre, 1.0, (rect.width / 2, rect.height / 2)
+        # Section half-sizes along (ref = rect.v, tangent x ref = rect.u): height, then width.
+        start, size0, half = rect.centre, 1.0, (rect.height / 2, rect.width / 2)
         prof = rect
     # Reference for the section frame / trajectory plane: faces the camera, orthogonal to a.
     view = start / np.linalg.norm(start)
@@ -154,7 +166,10 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     u2 = k.project(np.array([start, start + a * size0]))
     straight = len(path2) < 4 or axis_mod.follows_line(path2, start2, u2[1] - u2[0])
     kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
-    straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a, ref, size0, half), ref, True, prof)
+    a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
+    ref_line = ref - (ref @ a_line) * a_line
+    ref_line /= np.linalg.norm(ref_line)
+    straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     if straight:
         return straight_fit
     # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
@@ -169,22 +184,87 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     return straight_fit
 
 
+#: A straight axis is turned onto the image's axis line only within this angle.
+RECTIFY_MAX_DEG = 25.0
+
+
+def _rectify_axis(a: np.ndarray, start: np.ndarray, start2: np.ndarray, rest: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """Straight axes rectified against the image: the 3D direction nearest the profile's
+    normal whose projection runs from the profile centre through the rest of the body.
+
+    A small or thin profile gives a noisy normal; the body's mass below it fixes the axis's
+    image line, and so a plane through the camera centre that the axis must lie in.
+    """
+    if rest.sum() < 10:
+        return a
+    ys, xs = np.nonzero(rest)
+    target = np.array([xs.mean(), ys.mean()]) + 0.5
+    if np.linalg.norm(target - start2) < 2:
+        return a
+    r1, r2 = k.ray(np.array([start2, target]))
+    m = np.cross(r1, r2)
+    m /= np.linalg.norm(m)
+    b = a - (a @ m) * m
+    if np.linalg.norm(b) < 1e-9:
+        return a
+    b /= np.linalg.norm(b)
+    # The projection must point from the profile towards the body, not away.
+    p = k.project(np.array([start, start + b * 1e-3 * np.linalg.norm(start)]))
+    if (p[1] - p[0]) @ (target - start2) < 0:
+        b = -b
+    if math.degrees(math.acos(np.clip(a @ b, -1, 1))) > RECTIFY_MAX_DEG:
+        return a
+    return b
+
+
+def _ray_exit(polygon: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> float:
+    """How far the ray ``origin + s direction`` runs inside a convex polygon (n, 2).
+
+    The end cap's outline crosses the axis line there; for a box that is the near edge of
+    its far face, not its lowest corner.
+    """
+    hull = polygon[_convex_order(polygon)]
+    best = 0.0
+    for p, q in zip(hull, np.roll(hull, -1, axis=0)):
+        e = q - p
+        m = np.array([direction, -e]).T
+        if abs(np.linalg.det(m)) < 1e-12:
+            continue
+        s, t = np.linalg.solve(m, p - origin)
+        if s > 0 and -1e-9 <= t <= 1 + 1e-9:
+            best = max(best, float(s))
+    return best
+
+
+def _convex_order(pts: np.ndarray) -> np.ndarray:
+    from scipy.spatial import ConvexHull
+
+    try:
+        return ConvexHull(pts).vertices
+    except Exception:  # degenerate (collinear) outline
+        return np.arange(len(pts))
+
+
 def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
     """Sweep along the profile's normal, ending where the projected end cap meets the mask."""
-    from .sweep import _section
-
     scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
     t_exit = _line_exit(union, k, start, a, scale_len)
     axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])
     swept = sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half)
-    end = swept.centres[-1]
-    d2 = k.project(np.array([end, end + a]))
-    px_per_unit = float(np.linalg.norm(d2[1] - d2[0]))
-    u2 = (d2[1] - d2[0]) / max(px_per_unit, 1e-12)
-    sec = k.project(end + swept.sizes[-1] * (_section(end, a, ref, half) - end))
-    depth_px = float(((sec - d2[0]) @ u2).max())
-    t_end = max(t_exit - depth_px / max(px_per_unit, 1e-12), 0.05 * t_exit)
-    return sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
+    exit2 = k.project((start + a * t_exit)[None])[0]
+    for _ in range(3):  # the end cap's size and the end's place depend on each other
+        end = swept.centres[-1]
+        d2 = k.project(np.array([end, end + a * 1e-3 * np.linalg.norm(end)]))
+        u2 = (d2[1] - d2[0]) / max(float(np.linalg.norm(d2[1] - d2[0])), 1e-12)
+        sec = k.project(end + swept.sizes[-1] * (section_points(end, a, ref, half) - end))
+        depth_px = _ray_exit(sec, d2[0], u2)
+        # Where along the axis does the projection lie depth_px before the mask's exit?
+        goal = exit2 - depth_px * u2
+        ts = np.linspace(0.02 * t_exit, t_exit, 200)
+        proj = k.project(start + np.outer(ts, a))
+        t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
+        swept = sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
+    return swept
 
 
 
@@ -195,8 +275,6 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     axis_dir = pc[-1] - pc[0]
     axis_dir /= np.linalg.norm(axis_dir)
     plane_n = parent.ref
-    ys, xs = np.nonzero(body.mask)
-    start = np.array([xs.mean(), ys.mean()])
     parent2 = k.project(pc)
     # Start the skeleton at its end nearest the parent's axis.
     path2 = axis_mod.skeleton_path(body.mask, parent2[len(parent2) // 2])
@@ -207,18 +285,15 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     pts3 = rays * ((plane_n @ pc[0]) / (rays @ plane_n))[:, None]
     # Radius: half the mask width at the middle of the path, as a circle at that depth.
     mid = len(path2) // 2
-    from .sweep import _mask_run
-
     d2 = path2[min(mid + 1, len(path2) - 1)] - path2[mid - 1]
     d2 /= max(np.linalg.norm(d2), 1e-12)
-    run = _mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
+    run = mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
     width_px = (run[1] - run[0]) if run else 4.0
     r0 = 0.5 * width_px * pts3[mid, 2] / k.f
     swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
     # The first frame was pinned to r0; use the fitted mid value at both ends instead.
     sizes = swept.sizes.copy()
     sizes[0] = sizes[1]
-    _ = start
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, None, parent=parent.body.name)
 
 
@@ -245,7 +320,11 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list
         if parent is None or parent not in fitted:
             warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
             continue
-        h = _fit_handle(body, fitted[parent], k)
+        try:
+            h = _fit_handle(body, fitted[parent], k)
+        except BadInputError as err:
+            warnings.append(f"{body.name}: {err}; skipped")
+            continue
         if h is None:
             warnings.append(f"{body.name}: too small to find an axis; skipped")
             continue
@@ -286,23 +365,12 @@ def _silhouette_iou(fitted: list[_Fitted], k: Intrinsics, target: np.ndarray) ->
 
 def _tube_mesh(f: _Fitted, m: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """A quick closed mesh of a fitted sweep in the camera frame (for scoring)."""
-    from .sweep import _section
-
     half = None
     if isinstance(f.profile, Rect3D):
-        half = (f.profile.width / 2, f.profile.height / 2)
-    rings = [c + s * (_section(c, t, f.ref, half, m) - c) for c, t, s in zip(f.swept.centres, f.swept.tangents, f.swept.sizes)]
-    ring_n = len(rings[0])
+        half = (f.profile.height / 2, f.profile.width / 2)  # along (ref, tangent x ref)
+    rings = [c + s * (section_points(c, t, f.ref, half, m) - c) for c, t, s in zip(f.swept.centres, f.swept.tangents, f.swept.sizes)]
     v = np.concatenate(rings + [f.swept.centres[[0, -1]]])
-    kk = len(rings)
-    idx = np.arange(kk * ring_n).reshape(kk, ring_n)
-    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
-    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
-    side = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
-    s0, s1 = kk * ring_n, kk * ring_n + 1
-    cap0 = np.column_stack([np.full(ring_n, s0), np.roll(idx[0], -1), idx[0]])
-    cap1 = np.column_stack([np.full(ring_n, s1), idx[-1], np.roll(idx[-1], -1)])
-    faces = np.concatenate([side, cap0, cap1])
+    faces = tube_faces(len(rings), len(rings[0]))
     # Both windings: the scorer culls back faces and this mesh's orientation varies.
     return v, np.concatenate([faces, faces[:, ::-1]])
 
@@ -322,7 +390,13 @@ def _downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
 
 
 def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
-    """Focal length (pixels, at full resolution) that best explains the masks."""
+    """Focal length (pixels, at the masks' resolution) that best explains the masks.
+
+    A rectangle's orthogonal vanishing directions give it directly; otherwise it is the
+    field of view whose fitted model's silhouette best matches the masks. (Matching a
+    profile with its body's far rim as two parallel circles was tried and measured
+    worse: the rim is only half an ellipse, and its fit is too loose.)
+    """
     # Rectangles first: orthogonal vanishing directions fix f directly.
     rect_f = []
     for body in masks.bodies:

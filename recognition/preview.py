@@ -113,6 +113,6 @@ def overlay(photo: np.ndarray, graph: PartGraph, masks: list[tuple[str, np.ndarr
         out[m] = 0.6 * out[m] + 0.4 * np.array(tint.get(cls, (255, 255, 255)))
     sil = model_silhouette(graph)
     width = max(1, round(max(photo.shape[:2]) / 400))
-    edge = binary_dilation(sil, iterations=width) & ~binary_dilation(~sil, iterations=0 if False else 1) if False else (binary_dilation(sil, iterations=width) ^ sil)
+    edge = binary_dilation(sil, iterations=width) ^ sil  # a ring just outside the silhouette
     out[edge] = (40, 255, 60)
     return np.round(out).astype(np.uint8)

@@ -76,6 +76,19 @@ class Ellipse:
     angle: float
     conic: np.ndarray
 
+    @classmethod
+    def from_params(cls, centre: np.ndarray, a: float, b: float, angle: float) -> Ellipse:
+        """The ellipse ``|R(angle)^T (p - centre) / (a, b)| = 1`` with its conic matrix."""
+        c, s = math.cos(angle), math.sin(angle)
+        R = np.array([[c, -s], [s, c]])
+        A2 = R @ np.diag([1 / a**2, 1 / b**2]) @ R.T
+        centre = np.asarray(centre, dtype=float)
+        M = np.zeros((3, 3))
+        M[:2, :2] = A2
+        M[:2, 2] = M[2, :2] = -A2 @ centre
+        M[2, 2] = centre @ A2 @ centre - 1
+        return cls(centre, float(a), float(b), float(angle), M)
+
 
 @dataclass(frozen=True)
 class Circle3D:
@@ -125,17 +138,7 @@ def fit_ellipse(mask: np.ndarray, where: str) -> Ellipse:
     theta = math.radians(ang) + (0 if d1 >= d2 else math.pi / 2)
     if b < 0.75 or b / max(a, 1e-9) < 0.02:
         raise BadInputError(where, f"profile is too thin to fit an ellipse ({2 * a:.0f} x {2 * b:.1f} px)")
-    c, s = math.cos(theta), math.sin(theta)
-    # Conic of ((R^T (p - c)) / (a, b))^2 = 1.
-    R = np.array([[c, -s], [s, c]])
-    D = np.diag([1 / a**2, 1 / b**2])
-    A2 = R @ D @ R.T
-    centre = np.array([x, y])
-    M = np.zeros((3, 3))
-    M[:2, :2] = A2
-    M[:2, 2] = M[2, :2] = -A2 @ centre
-    M[2, 2] = centre @ A2 @ centre - 1
-    return Ellipse(centre, a, b, theta, M)
+    return Ellipse.from_params(np.array([x, y]), a, b, theta)
 
 
 def circle_candidates(ellipse: Ellipse, k: Intrinsics, depth: float = REFERENCE_DEPTH) -> list[Circle3D]:
@@ -249,6 +252,8 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
     for (a0, a1), (b0, b1) in (((0, 1), (3, 2)), ((1, 2), (0, 3))):
         v = _vanishing(quad[a0], quad[a1], quad[b0], quad[b1])
         d = Kinv @ v if abs(v[2]) > 1e-9 * np.abs(v).max() else np.array([v[0], v[1], 0.0])
+        if not np.linalg.norm(d) > 1e-12:
+            raise BadInputError("profile", "the quadrilateral is degenerate (two corners coincide)")
         d = d / np.linalg.norm(d)
         # Orient along the image edge a0 -> a1.
         e = quad[a1] - quad[a0]

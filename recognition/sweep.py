@@ -15,9 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autosweep_cad.errors import BadInputError
+
 from .profile_fit import Intrinsics
 
-__all__ = ["SweptAxis", "sweep_axis", "FRAMES", "laplacian_smooth"]
+__all__ = ["SweptAxis", "sweep_axis", "section_points", "mask_run", "FRAMES", "laplacian_smooth"]
 
 FRAMES = 40
 SMOOTH_ITERATIONS = 3
@@ -42,7 +44,7 @@ def laplacian_smooth(values: np.ndarray, iterations: int = SMOOTH_ITERATIONS, we
     return v
 
 
-def _section(centre: np.ndarray, tangent: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32) -> np.ndarray:
+def section_points(centre: np.ndarray, tangent: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32) -> np.ndarray:
     """Points of a unit-size section: a circle (half None) or a rectangle of half-sizes."""
     u = ref - (ref @ tangent) * tangent
     u /= np.linalg.norm(u)
@@ -55,7 +57,7 @@ def _section(centre: np.ndarray, tangent: np.ndarray, ref: np.ndarray, half: tup
     return centre + corners[:, :1] * u + corners[:, 1:] * v
 
 
-def _mask_run(mask: np.ndarray, origin: np.ndarray, direction: np.ndarray, step: float = 0.5) -> tuple[float, float] | None:
+def mask_run(mask: np.ndarray, origin: np.ndarray, direction: np.ndarray, step: float = 0.5) -> tuple[float, float] | None:
     """Extent (neg, pos) of the mask run along ``direction`` through ``origin`` (pixels)."""
     h, w = mask.shape
     span = float(np.hypot(h, w))
@@ -103,7 +105,10 @@ def sweep_axis(
 
     pts = resample(axis, frames)
     tang = np.gradient(pts, axis=0)
-    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    norms = np.linalg.norm(tang, axis=1, keepdims=True)
+    if not np.all(norms > 1e-9):
+        raise BadInputError("axis", "the body's axis has no length in the image")
+    tang /= norms
     sizes = np.full(frames, np.nan)
     sizes[0] = size0
     c2 = k.project(pts)
@@ -113,17 +118,17 @@ def sweep_axis(
             continue
         d2 /= np.linalg.norm(d2)
         across = np.array([-d2[1], d2[0]])
-        run = _mask_run(mask, c2[i], across)
+        run = mask_run(mask, c2[i], across)
         if run is None:
             continue
-        sec = k.project(_section(pts[i], tang[i], ref, half))
+        sec = k.project(section_points(pts[i], tang[i], ref, half))
         proj = (sec - c2[i]) @ across
         extent = proj.max() - proj.min()
         if extent <= 1e-9:
             continue
         # Projected extent is nearly linear in the section size: two fixed-point steps.
         size = (run[1] - run[0]) / extent
-        sec2 = k.project(pts[i] + size * (_section(pts[i], tang[i], ref, half) - pts[i]))
+        sec2 = k.project(pts[i] + size * (section_points(pts[i], tang[i], ref, half) - pts[i]))
         proj2 = (sec2 - c2[i]) @ across
         size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
         sizes[i] = size
@@ -141,19 +146,26 @@ def sweep_axis(
 
 
 def _hold_end(pts, tang, c2, sizes, k, ref, half) -> np.ndarray:
-    """Near the end the mask's outline is the end cap's arc: hold the last side size there."""
+    """Near the end the mask's outline is the end cap's arc, not the sides: there the
+    size follows the trend of the last side frames (a line fitted to them), so a tapered
+    body keeps tapering into its end."""
     end = len(pts) - 1
     d2 = c2[end] - c2[end - 1]
     if np.linalg.norm(d2) < 1e-9:
         return sizes
     d2 /= np.linalg.norm(d2)
-    sec = k.project(pts[end] + sizes[end] * (_section(pts[end], tang[end], ref, half) - pts[end]))
+    sec = k.project(pts[end] + sizes[end] * (section_points(pts[end], tang[end], ref, half) - pts[end]))
     depth = float(((sec - c2[end]) @ d2).max())
     along = (c2 - c2[end]) @ d2
-    zone = along > -2.0 * depth
+    zone = along > -depth
     if zone.all():
         return sizes
-    last = int(np.flatnonzero(~zone).max())
+    side = np.flatnonzero(~zone)
+    fit = side[-min(8, len(side)) :]
     out = sizes.copy()
-    out[zone] = sizes[last]
+    if len(fit) >= 3:
+        slope, icpt = np.polyfit(along[fit], sizes[fit], 1)
+        out[zone] = np.maximum(slope * along[zone] + icpt, 0.3 * sizes[side[-1]])
+    else:
+        out[zone] = sizes[side[-1]]
     return out
