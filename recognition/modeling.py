@@ -393,9 +393,11 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
     """Focal length (pixels, at the masks' resolution) that best explains the masks.
 
     A rectangle's orthogonal vanishing directions give it directly; otherwise it is the
-    field of view whose fitted model's silhouette best matches the masks. (Matching a
-    profile with its body's far rim as two parallel circles was tried and measured
-    worse: the rim is only half an ellipse, and its fit is too loose.)
+    field of view whose fitted model's silhouette best matches the masks. Two other cues
+    were tried and dropped (docs/modeling.md): a profile and its body's far rim as two
+    parallel circles (the rim is half an ellipse and fits too loosely), and the paper's
+    E_f, the projected normal against the image axis (flat, so unobservable, for objects
+    near the image centre: flat on 16 of 16 test scenes).
     """
     # Rectangles first: orthogonal vanishing directions fix f directly.
     rect_f = []
