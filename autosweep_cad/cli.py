@@ -97,6 +97,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser(
+        "eval",
+        help="score the modeling stage on a synthetic set or on real photos with masks",
+        description="Run the pipeline on every scene of SET_DIR (an `autosweep synth` folder, or a folder "
+        "of <name>/{image.*, masks/}) and write report.md, report.json, errors.png and worst.png.",
+        epilog="example:\n  autosweep synth 200 -o data/bench --seed 7 && autosweep eval data/bench -o out/eval\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("set_dir", type=Path, metavar="SET_DIR")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="report folder")
+    p.add_argument("--masks", default="given", choices=["given", "predicted"], help="which masks to model from (default given)")
+    p.add_argument("--known-camera", action="store_true", help="give the true focal length instead of estimating it")
+    p.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N scenes")
+    _common(p)
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser(
         "synth",
         help="render synthetic scenes with ground truth (training and evaluation data)",
         description="Render N procedural objects in randomized scenes, each with its photo, "
@@ -157,6 +173,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
     _say(args, f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {'estimated' if report.focal_estimated else 'given'}; {stages})")
+    return ExitCode.OK
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from recognition.evaluate import EvalConfig, evaluate
+
+    report = evaluate(args.set_dir, args.out, EvalConfig(known_camera=args.known_camera, masks=args.masks, limit=args.limit), progress=not args.quiet)
+    s = report["summary"]["all"]
+    _say(args, f"{s['modeled']}/{s['scenes']} scene(s) modeled, silhouette IoU {s.get('iou_mean', float('nan')):.3f} -> {args.out}/report.md")
     return ExitCode.OK
 
 

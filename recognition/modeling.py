@@ -507,22 +507,57 @@ def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, siz
             profile = Rectangle(float(f.profile.width * scale), float(f.profile.height * scale), 0.0)
         else:
             profile = Circle(float(sizes[0] * scale))
-        parts.append(
-            Part(
-                name=names_of[f.body.name],
-                kind=f.kind,
-                profile=profile,
-                trajectory=Trajectory(curve, TrajectoryPlane(tuple(float(c) for c in origin), tuple(float(c) for c in plane_n)), tuple(tuple(float(c) for c in p) for p in pts)),
-                scales=scales,
-                parent=names_of.get(f.parent) if f.parent else None,
-            )
+        part = Part(
+            name=names_of[f.body.name],
+            kind=f.kind,
+            profile=profile,
+            trajectory=Trajectory(curve, TrajectoryPlane(tuple(float(c) for c in origin), tuple(float(c) for c in plane_n)), tuple(tuple(float(c) for c in p) for p in pts)),
+            scales=scales,
+            parent=names_of.get(f.parent) if f.parent else None,
         )
+        parts.append(_sweepable(part, centres))
     # world_from_camera: p_w = B^T (p_c - O)  =>  R = B^T, t = -B^T O.
     m = np.eye(4)
     m[:3, :3] = basis.T
     m[:3, 3] = -basis.T @ origin_cam
     cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(tuple(float(v) for v in row) for row in m))
     return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
+
+
+#: Ever smoother, sparser trajectories tried when a fitted curve bends tighter than its
+#: profile: (Gaussian sigma in frames, number of spline points).
+SMOOTHING_LADDER = ((2.0, 16), (4.0, 10), (8.0, 7), (16.0, 5))
+
+
+def _sweepable(part: Part, centres: np.ndarray) -> Part:
+    """The part itself if its sweep is valid, else the first smoother trajectory that is
+    (a kinked skeleton bends tighter than the tube around it), else a straight one."""
+    from dataclasses import replace
+
+    from scipy.ndimage import gaussian_filter1d
+
+    from autosweep_cad.build import check_sweep
+    from autosweep_cad.errors import PartGraphError
+
+    def ok(p: Part) -> bool:
+        try:
+            check_sweep(p)
+            return True
+        except PartGraphError:
+            return False
+
+    if part.trajectory.curve is CurveKind.LINE or ok(part):
+        return part
+    for sigma, n in SMOOTHING_LADDER:
+        smooth = np.column_stack([gaussian_filter1d(centres[:, i], sigma, mode="nearest") for i in range(3)])
+        idx = np.unique(np.linspace(0, len(smooth) - 1, n).round().astype(int))
+        normal = np.asarray(part.trajectory.plane.normal)
+        origin = np.asarray(part.trajectory.plane.origin)
+        pts = smooth[idx] - np.outer((smooth[idx] - origin) @ normal, normal)
+        candidate = replace(part, trajectory=replace(part.trajectory, points=tuple(tuple(float(c) for c in p) for p in pts)))
+        if ok(candidate):
+            return candidate
+    return replace(part, trajectory=replace(part.trajectory, curve=CurveKind.LINE, points=(part.trajectory.points[0], part.trajectory.points[-1])))
 
 
 def model_from_masks(
