@@ -175,6 +175,7 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
     # runs across it), so keep the curved reading only if it explains the mask better.
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
+    path2 = _extend_to_boundary(path2, union)
     rays = k.ray(path2)
     pts3 = rays * ((ref @ start) / (rays @ ref))[:, None]
     pts3[0] = start
@@ -243,6 +244,31 @@ def _convex_order(pts: np.ndarray) -> np.ndarray:
         return ConvexHull(pts).vertices
     except Exception:  # degenerate (collinear) outline
         return np.arange(len(pts))
+
+
+def _extend_to_boundary(path2: np.ndarray, mask: np.ndarray, share: float = 0.6) -> np.ndarray:
+    """A skeleton stops a half-width short of the body's far end; carry the path on along
+    its last direction for ``share`` of the way to the mask's boundary (the rest is the
+    end cap's own depth)."""
+    if len(path2) < 3:
+        return path2
+    d = path2[-1] - path2[-3]
+    if np.linalg.norm(d) < 1e-9:
+        return path2
+    d /= np.linalg.norm(d)
+    h, w = mask.shape
+    steps = np.arange(0.5, float(np.hypot(h, w)), 0.5)
+    pts = path2[-1] + np.outer(steps, d)
+    xi, yi = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    inside = np.zeros(len(steps), dtype=bool)
+    inside[ok] = mask[yi[ok], xi[ok]]
+    out = np.flatnonzero(~inside)
+    reach = float(steps[out[0]]) if out.size else 0.0
+    if reach < 1.0:
+        return path2
+    extra = path2[-1] + np.outer(np.linspace(0, share * reach, 6)[1:], d)
+    return np.vstack([path2, extra])
 
 
 def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
@@ -525,8 +551,15 @@ def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, siz
 
 
 #: Ever smoother, sparser trajectories tried when a fitted curve bends tighter than its
-#: profile: (Gaussian sigma in frames, number of spline points).
-SMOOTHING_LADDER = ((2.0, 16), (4.0, 10), (8.0, 7), (16.0, 5))
+#: profile: (Gaussian sigma in frames, number of spline points, share of frames cut at
+#: each end, where skeleton ends hook).
+SMOOTHING_LADDER = ((2.0, 16, 0.0), (2.0, 12, 0.06), (4.0, 10, 0.06), (8.0, 7, 0.1), (16.0, 5, 0.1))
+
+
+def _scaled_profile(profile, factor: float):
+    if isinstance(profile, Circle):
+        return Circle(profile.radius * factor)
+    return Rectangle(profile.width * factor, profile.height * factor, profile.angle_deg)
 
 
 def _sweepable(part: Part, centres: np.ndarray) -> Part:
@@ -548,13 +581,22 @@ def _sweepable(part: Part, centres: np.ndarray) -> Part:
 
     if part.trajectory.curve is CurveKind.LINE or ok(part):
         return part
-    for sigma, n in SMOOTHING_LADDER:
-        smooth = np.column_stack([gaussian_filter1d(centres[:, i], sigma, mode="nearest") for i in range(3)])
+    normal = np.asarray(part.trajectory.plane.normal)
+    origin = np.asarray(part.trajectory.plane.origin)
+    for sigma, n, trim in SMOOTHING_LADDER:
+        cut = int(round(trim * len(centres)))
+        kept = centres[cut : len(centres) - cut]
+        scales = np.asarray(part.scales)
+        scales = scales[int(round(trim * len(scales))) : len(scales) - int(round(trim * len(scales)))]
+        smooth = np.column_stack([gaussian_filter1d(kept[:, i], sigma, mode="nearest") for i in range(3)])
         idx = np.unique(np.linspace(0, len(smooth) - 1, n).round().astype(int))
-        normal = np.asarray(part.trajectory.plane.normal)
-        origin = np.asarray(part.trajectory.plane.origin)
         pts = smooth[idx] - np.outer((smooth[idx] - origin) @ normal, normal)
-        candidate = replace(part, trajectory=replace(part.trajectory, points=tuple(tuple(float(c) for c in p) for p in pts)))
+        candidate = replace(
+            part,
+            trajectory=replace(part.trajectory, points=tuple(tuple(float(c) for c in p) for p in pts)),
+            scales=tuple(float(v) for v in scales / scales[0]) if len(scales) >= 2 else part.scales,
+            profile=_scaled_profile(part.profile, float(scales[0])) if len(scales) >= 2 else part.profile,
+        )
         if ok(candidate):
             return candidate
     return replace(part, trajectory=replace(part.trajectory, curve=CurveKind.LINE, points=(part.trajectory.points[0], part.trajectory.points[-1])))
