@@ -57,7 +57,7 @@ def frame_camera(graph: PartGraph, *, width: int, height: int, vfov_deg: float =
 
 def _rasterize_graph(graph: PartGraph, camera: Camera, supersample: int = 1) -> tuple[SceneMesh, np.ndarray, Raster]:
     scene = graph_mesh(graph)
-    k = Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy).scaled(supersample)
+    k = Intrinsics.of(camera).scaled(supersample)
     vc = world_to_camera(scene.vertices, camera.world_from_camera)
     return scene, vc, rasterize(vc, scene.faces, k)
 
@@ -71,7 +71,7 @@ def render_graph(graph: PartGraph, camera: Camera | None = None, *, background=(
     hit = r.hit
     normals = pixel_normals(r, vc, scene.faces)[hit]
     h, w = r.face.shape
-    k = Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy).scaled(supersample)
+    k = Intrinsics.of(camera).scaled(supersample)
     jj, ii = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     rays = np.stack([(jj - k.cx) / k.fx, (ii - k.cy) / k.fy, np.ones_like(jj)], -1)[hit]
     view = -rays / np.linalg.norm(rays, axis=1, keepdims=True)

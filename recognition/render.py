@@ -38,6 +38,11 @@ class Intrinsics:
     cx: float
     cy: float
 
+    @classmethod
+    def of(cls, camera) -> Intrinsics:
+        """The intrinsics of a part graph :class:`~autosweep_cad.graph.Camera`."""
+        return cls(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
+
     def scaled(self, factor: float) -> Intrinsics:
         """The same camera for an image ``factor`` times larger (supersampling)."""
         return Intrinsics(

@@ -233,7 +233,7 @@ def _hex(linear_rgb: np.ndarray) -> str:
 
 
 def _intrinsics(camera: Camera) -> Intrinsics:
-    return Intrinsics(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy)
+    return Intrinsics.of(camera)
 
 
 def _rays(k: Intrinsics) -> np.ndarray:
