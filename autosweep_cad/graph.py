@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 from functools import lru_cache
 from importlib import resources
@@ -563,11 +563,3 @@ def _check_trajectory(p: Part, np: Any) -> None:
         along = rel @ d
         if np.any(np.diff(along) <= 0):
             raise PartGraphError(f"{where}.points", "a straight trajectory must run one way, first point to last")
-
-
-def replace_part(graph: PartGraph, name: str, **changes: Any) -> PartGraph:
-    """A copy of ``graph`` with part ``name`` changed (not validated; call ``validated()``)."""
-    parts = tuple(replace(p, **changes) if p.name == name else p for p in graph.parts)
-    if parts == graph.parts and name not in graph.names:
-        raise KeyError(name)
-    return replace(graph, parts=parts)

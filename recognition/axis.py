@@ -5,15 +5,15 @@ shortest path from an end point to a branch point until no branch point is left.
 remains is one path, ordered from the end nearest the profile.
 
 The straight/curved decision is geometric until the recognition issue's LeNet replaces
-it: a path whose largest deviation from its chord is under ``STRAIGHT_DEVIATION`` of its
-length is straight.
+it: a path that stays within ``STRAIGHT_DEVIATION`` of its length from the profile's
+projected axis line is straight (:func:`follows_line`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["skeleton_path", "is_straight", "follows_line", "smooth_polyline", "resample", "STRAIGHT_DEVIATION"]
+__all__ = ["skeleton_path", "follows_line", "smooth_polyline", "resample", "STRAIGHT_DEVIATION"]
 
 STRAIGHT_DEVIATION = 0.06
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
@@ -112,26 +112,6 @@ def skeleton_path(mask: np.ndarray, start: np.ndarray) -> np.ndarray:
         path.append(cur)
     arr = np.array(path, dtype=float)
     return arr[:, ::-1] + 0.5
-
-
-def is_straight(path: np.ndarray, trim: float = 0.15) -> bool:
-    """Whether the path's middle (``trim`` of its length cut at each end, where skeleton
-    branches run into corners) stays within STRAIGHT_DEVIATION of its chord."""
-    if len(path) < 3:
-        return True
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    keep = (s >= trim * s[-1]) & (s <= (1 - trim) * s[-1])
-    if keep.sum() >= 3:
-        path = path[keep]
-    a, b = path[0], path[-1]
-    chord = b - a
-    length = float(np.linalg.norm(chord))
-    if length < 1e-9:
-        return True
-    normal = np.array([-chord[1], chord[0]]) / length
-    dev = np.abs((path - a) @ normal).max()
-    return dev / length < STRAIGHT_DEVIATION
 
 
 def follows_line(path: np.ndarray, origin: np.ndarray, direction: np.ndarray, trim: float = 0.15) -> bool:
