@@ -323,6 +323,39 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, None, parent=parent.body.name)
 
 
+def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
+    """A cylinder body with no visible profile and nothing to attach to (a bottle or a
+    horn seen from the side): its skeleton, carried to both ends, lifted onto the plane
+    through its centre that faces the camera, with round sections sized to the mask."""
+    ys, xs = np.nonzero(body.mask)
+    centre2 = np.array([xs.mean(), ys.mean()]) + 0.5
+    far = np.array([xs.min(), ys.min()]) + 0.5  # any start: the pruned path has two ends
+    path2 = axis_mod.skeleton_path(body.mask, far)
+    if len(path2) < 4:
+        return None
+    path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
+    path2 = _extend_to_boundary(path2, body.mask)
+    path2 = _extend_to_boundary(path2[::-1], body.mask)[::-1]
+    ray_c = k.ray(centre2[None])[0]
+    plane_n = -ray_c / np.linalg.norm(ray_c)
+    anchor = ray_c * REFERENCE_DEPTH
+    rays = k.ray(path2)
+    pts3 = rays * ((plane_n @ anchor) / (rays @ plane_n))[:, None]
+    straight = axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
+    if straight:
+        pts3 = pts3[[0, -1]]
+    d2 = path2[min(2, len(path2) - 1)] - path2[0]
+    d2 /= max(np.linalg.norm(d2), 1e-12)
+    run = mask_run(body.mask, path2[len(path2) // 2], np.array([-d2[1], d2[0]]))
+    r0 = 0.5 * ((run[1] - run[0]) if run else 4.0) * REFERENCE_DEPTH / k.f
+    if np.linalg.norm(pts3[-1] - pts3[0]) < 1e-9:
+        return None
+    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
+    sizes = swept.sizes.copy()
+    sizes[0] = sizes[1]
+    return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
+
+
 def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list[_Fitted]:
     fitted: dict[str, _Fitted] = {}
     for body in masks.bodies:
@@ -344,7 +377,12 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list
         if parent is None:
             parent = _nearest_fitted(body, fitted, masks.height)
         if parent is None or parent not in fitted:
-            warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
+            side = _fit_side_view(body, k) if body.cls.is_cylinder else None
+            if side is None:
+                warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
+            else:
+                warnings.append(f"{body.name}: no visible profile; modeled as seen from the side (round sections)")
+                fitted[body.name] = side
             continue
         try:
             h = _fit_handle(body, fitted[parent], k)
@@ -482,8 +520,9 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
 
 
 def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, size_mm: float, name: str) -> PartGraph:
-    first = next(f for f in fitted if f.profile is not None)
-    up = first.profile.normal.copy()
+    first = next((f for f in fitted if f.profile is not None), None)
+    # Up: the first profile's outward normal; with none (side views only), the image's up.
+    up = first.profile.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
     up /= np.linalg.norm(up)
     x = np.array([1.0, 0, 0]) - up[0] * up
     if np.linalg.norm(x) < 1e-6:
@@ -617,8 +656,6 @@ def model_from_masks(
     labels = label_instances(masks)
     for p in labels.unassigned:
         warnings.append(f"{p.source}: no body within 3% of the image height; profile skipped")
-    if not any(labels.profiles_of.values()):
-        raise NothingFoundError("masks", "no body has a profile to start from (at least one body needs its visible profile)")
     t1 = time.perf_counter()
     cx, cy = masks.width / 2, masks.height / 2
     estimated = focal_px is None
@@ -627,7 +664,7 @@ def model_from_masks(
     k = Intrinsics(f, cx, cy)
     fitted = _fit_all(masks, labels, k, warnings)
     if not fitted:
-        raise NothingFoundError("masks", "no part could be modeled")
+        raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
     t3 = time.perf_counter()
     # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
     f = f / work_scale
