@@ -323,6 +323,11 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, None, parent=parent.body.name)
 
 
+#: A profile-less body is modeled from the side only when its axis is at least this many
+#: times longer than it is wide.
+SIDE_VIEW_MIN_ELONGATION = 1.8
+
+
 def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
     """A cylinder body with no visible profile and nothing to attach to (a bottle or a
     horn seen from the side): its skeleton, carried to both ends, lifted onto the plane
@@ -347,7 +352,11 @@ def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
     d2 = path2[min(2, len(path2) - 1)] - path2[0]
     d2 /= max(np.linalg.norm(d2), 1e-12)
     run = mask_run(body.mask, path2[len(path2) // 2], np.array([-d2[1], d2[0]]))
-    r0 = 0.5 * ((run[1] - run[0]) if run else 4.0) * REFERENCE_DEPTH / k.f
+    width_px = (run[1] - run[0]) if run else 4.0
+    length_px = float(np.linalg.norm(np.diff(path2, axis=0), axis=1).sum())
+    if length_px < SIDE_VIEW_MIN_ELONGATION * width_px:
+        return None  # a squat body's skeleton runs across it: no axis to trust
+    r0 = 0.5 * width_px * REFERENCE_DEPTH / k.f
     if np.linalg.norm(pts3[-1] - pts3[0]) < 1e-9:
         return None
     swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)

@@ -188,3 +188,25 @@ def test_profile_without_body_and_unreadable_photo(tmp_path, capsys):
     code, _, err = _run(["run", tmp_path / "broken.jpg", "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
     assert code == 2 and "broken.jpg: not a readable image" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_body_without_profile_is_modeled_from_the_side(tmp_path):
+    d = _scene(tmp_path, "lying_pipe", 3)
+    for p in (d / "masks").glob("cylinder_profile_*.png"):
+        p.unlink()
+    masks = read_masks(d / "masks")
+    res = model_from_masks(masks, focal_px=load_graph(d / "parts.json").camera.fx)
+    assert any("modeled as seen from the side" in w for w in res.warnings)
+    assert len(res.graph.parts) == 1
+    assert _iou(model_silhouette(res.graph), _union(masks)) >= 0.8
+
+
+def test_no_modelable_body_is_nothing_found(tmp_path, capsys):
+    (tmp_path / "m").mkdir()
+    im = Image.new("L", (320, 200), 0)
+    ImageDraw.Draw(im).rectangle([100, 50, 104, 54], fill=255)  # a 5 px speck of a cuboid
+    im.save(tmp_path / "m" / "cuboid_body_0.png")
+    photo = _photo(tmp_path / "p.png")
+    code, _, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
+    assert code == 3 and "no part could be modeled" in err
+    assert not (tmp_path / "out").exists()
