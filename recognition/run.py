@@ -4,25 +4,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
-from autosweep_cad.graph import PartGraph
 from autosweep_cad.staging import check_output_dir, staged_dir
 
 from .masks import MaskError, load_photo, read_masks, write_masks
-from .modeling import model_from_masks
+from .modeling import ModelingResult, model_from_masks
 
-__all__ = ["RunReport", "run_with_masks"]
-
-
-@dataclass(frozen=True)
-class RunReport:
-    graph: PartGraph
-    focal_px: float
-    focal_estimated: bool
-    warnings: tuple[str, ...]
-    seconds: dict
+__all__ = ["run_with_masks"]
 
 
 def run_with_masks(
@@ -33,8 +23,11 @@ def run_with_masks(
     focal_px: float | None = None,
     fov_deg: float | None = None,
     size_mm: float = 100.0,
-) -> RunReport:
-    """Photo + masks -> part graph -> CAD files in ``out`` (nothing written on failure)."""
+) -> ModelingResult:
+    """Photo + masks -> part graph -> CAD files in ``out`` (nothing written on failure).
+
+    Returns the modeling result, its ``seconds`` extended to every stage of the run.
+    """
     from PIL import Image
 
     from autosweep_cad.build import build_model
@@ -61,4 +54,4 @@ def run_with_masks(
         write_masks(mask_set, stage / "masks")
     t4 = time.perf_counter()
     seconds = {"read": t1 - t0, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
-    return RunReport(result.graph, result.focal_px, result.focal_estimated, result.warnings, seconds)
+    return replace(result, seconds=seconds)
