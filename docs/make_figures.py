@@ -1,6 +1,6 @@
 """Regenerate the README's figures.
 
-    python docs/make_figures.py        # writes docs/samples.png and docs/synth_contact_sheet.jpg
+    python docs/make_figures.py        # writes docs/samples.png and docs/synth_contact_sheet.png
 
 The contact sheet shows 24 scenes of `autosweep synth 24 --seed 2026` (as the network sees
 them, at 256 px, with one row of their ground-truth masks below each image).
@@ -55,5 +55,7 @@ def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: i
 
 if __name__ == "__main__":
     Image.fromarray(samples_strip()).save(ROOT / "docs" / "samples.png", optimize=True)
-    Image.fromarray(contact_sheet()).save(ROOT / "docs" / "synth_contact_sheet.jpg", quality=85)
-    print("wrote docs/samples.png, docs/synth_contact_sheet.jpg")
+    # A 256-colour palette keeps the 1536x2048 sheet under 1 MB as PNG.
+    sheet = Image.fromarray(contact_sheet()).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    sheet.save(ROOT / "docs" / "synth_contact_sheet.png", optimize=True)
+    print("wrote docs/samples.png, docs/synth_contact_sheet.png")
