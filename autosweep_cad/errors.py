@@ -43,6 +43,12 @@ class PartGraphError(BadInputError):
     """
 
 
+class NothingFoundError(AutosweepError):
+    """Valid input in which no part could be found or modeled."""
+
+    exit_code = ExitCode.NOTHING_FOUND
+
+
 class SweepError(AutosweepError):
     """OpenCascade failed to build a part that passed validation (a kernel problem)."""
 

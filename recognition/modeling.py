@@ -4,7 +4,8 @@
 2. :mod:`recognition.profile_fit` fits each profile's 3D circle or rectangle.
 3. :mod:`recognition.axis` finds each body's axis (straight, or a pruned skeleton).
 4. :mod:`recognition.sweep` fits the per-frame sizes along it.
-5. Profile-less bodies (handles) are lifted onto their parent's axis plane.
+5. Profile-less bodies (handles) are lifted onto their parent's axis plane; elongated
+   ones with nothing to attach to are modeled as seen from the side.
 
 The focal length, when not given, is searched over the field of view: the model is
 fitted for each candidate and the one whose silhouette best matches the body masks wins
@@ -18,11 +19,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from autosweep_cad.errors import AutosweepError, BadInputError, ExitCode
+from autosweep_cad.build import check_sweep
+from autosweep_cad.errors import BadInputError, NothingFoundError, PartGraphError
 from autosweep_cad.graph import (
     Camera,
     Circle,
@@ -63,10 +65,6 @@ TRAJECTORY_POINTS = 24
 #: Masks are fitted at this resolution (long side, pixels) at most; the 3D result is the
 #: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
 WORK_PX = 512
-
-
-class NothingFoundError(AutosweepError):
-    exit_code = ExitCode.NOTHING_FOUND
 
 
 @dataclass
@@ -613,12 +611,7 @@ def _scaled_profile(profile, factor: float):
 def _sweepable(part: Part, centres: np.ndarray) -> Part:
     """The part itself if its sweep is valid, else the first smoother trajectory that is
     (a kinked skeleton bends tighter than the tube around it), else a straight one."""
-    from dataclasses import replace
-
     from scipy.ndimage import gaussian_filter1d
-
-    from autosweep_cad.build import check_sweep
-    from autosweep_cad.errors import PartGraphError
 
     def ok(p: Part) -> bool:
         try:
