@@ -447,15 +447,13 @@ def _tube_mesh(f: _Fitted, m: int = 24) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
-    from .masks import Instance as I
-
     scale = px / max(masks.width, masks.height)
     if scale >= 1:
         return masks, 1.0
     from PIL import Image
 
     w, h = max(8, round(masks.width * scale)), max(8, round(masks.height * scale))
-    inst = tuple(I(i.cls, i.number, np.asarray(Image.fromarray(i.mask.astype(np.uint8) * 255).resize((w, h), Image.BILINEAR)) >= 128, i.source) for i in masks.instances)
+    inst = tuple(Instance(i.cls, i.number, np.asarray(Image.fromarray(i.mask.astype(np.uint8) * 255).resize((w, h), Image.BILINEAR)) >= 128, i.source) for i in masks.instances)
     inst = tuple(i for i in inst if i.mask.any())
     return MaskSet(w, h, inst, masks.warnings), w / masks.width
 

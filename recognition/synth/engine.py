@@ -25,6 +25,7 @@ from autosweep_cad.staging import write_text_atomic
 
 from ..render import world_to_camera
 from .families import FAMILIES
+from .scene import PART
 
 __all__ = ["SynthConfig", "generate", "write_scene", "scene_seed", "SCENE_FORMAT"]
 
@@ -101,7 +102,7 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
             listed.append(entry)
         (stage / "parts.json").write_text(scene.graph.to_json())
         Image.fromarray(np.where(rendered.edges, 255, 0).astype(np.uint8)).save(stage / "edges.png", compress_level=1)
-        obj = np.array([s.kind == "part" for s in scene.surfaces])[scene.owner]
+        obj = np.array([s.kind == PART for s in scene.surfaces])[scene.owner]
         used = np.unique(scene.faces[obj])
         remap = np.full(len(scene.vertices), -1)
         remap[used] = np.arange(len(used))

@@ -20,6 +20,8 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFilter
 
+from ..shading import srgb_to_linear
+
 __all__ = ["value_noise", "random_color", "PartTexture", "draw_part_texture", "background", "label_image"]
 
 Rng = np.random.Generator
@@ -87,8 +89,7 @@ def random_color(rng: Rng, *, saturation=(0.0, 0.9), value=(0.15, 0.95)) -> np.n
     h = rng.random()
     s = rng.uniform(*saturation)
     v = rng.uniform(*value)
-    srgb = np.array(colorsys.hsv_to_rgb(h, s, v))
-    return np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+    return srgb_to_linear(np.array(colorsys.hsv_to_rgb(h, s, v)))
 
 
 def label_image(rng: Rng, width: int = 256, height: int = 96) -> np.ndarray:
@@ -107,8 +108,7 @@ def label_image(rng: Rng, width: int = 256, height: int = 96) -> np.ndarray:
     if rng.random() < 0.5:
         cx, cy, r = int(rng.integers(0, width)), int(rng.integers(0, height)), int(rng.integers(8, 30))
         draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=ink, width=3)
-    arr = np.asarray(img, dtype=float) / 255
-    return np.where(arr <= 0.04045, arr / 12.92, ((arr + 0.055) / 1.055) ** 2.4)
+    return srgb_to_linear(np.asarray(img, dtype=float) / 255)
 
 
 @dataclass(frozen=True)
