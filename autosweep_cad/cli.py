@@ -130,6 +130,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)")
     _common(p)
     p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser(
+        "batch",
+        help="run many photos (with masks) through `autosweep run` on a Dask cluster, resumable",
+        description="Run every photo of INPUT... into OUT/<name>/ as `autosweep run` would, and write one "
+        "line per photo to OUT/batch.jsonl. INPUT is a photo, a folder of photos or scene folders "
+        "(an `autosweep synth` set), or a .txt list of photos. Exit 0 when every photo succeeded, 1 when some did not.",
+        epilog="examples:\n  autosweep batch data/bench -o out/batch --workers 2\n"
+        "  autosweep batch photos/ --masks-root masks/ -o out/batch --resume\n"
+        "  autosweep batch photos.txt --masks-root masks/ -o /shared/out --scheduler tcp://10.0.0.5:8786\n\n"
+        "masks of a photo <name>: --masks-root DIR/<name>/masks/, DIR/<name>/ or DIR/<name>.json;\n"
+        "without it, masks/ beside a photo named image.* (the `autosweep synth` scene layout)\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("inputs", type=Path, nargs="+", metavar="INPUT", help="photos, folders or .txt lists of photos")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="local worker processes (default: 2 or the cores there are)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing dask.distributed scheduler, e.g. tcp://host:8786, instead of a local cluster")
+    p.add_argument("--masks-root", type=Path, default=None, metavar="DIR", help="folder with the masks of every photo, by photo name")
+    p.add_argument("--resume", action="store_true", help="keep the photos already complete in OUT and run the rest")
+    cam = p.add_mutually_exclusive_group()
+    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known (every photo)")
+    cam.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees, if known (every photo)")
+    p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of each model in mm (default 100)")
+    _common(p)
+    p.set_defaults(func=cmd_batch)
     return parser
 
 
@@ -195,6 +221,36 @@ def cmd_synth(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     _say(args, f"{len(summaries)} scene(s) in {args.out} ({dt:.1f} s, {len(summaries) / max(dt, 1e-9):.1f} scenes/s)")
     return ExitCode.OK
+
+
+def _check_run_options(args: argparse.Namespace) -> None:
+    """The camera and size options of `batch` (as `run` checks them)."""
+    import math
+
+    if not (0 < args.size < 1e5 and math.isfinite(args.size)):
+        raise BadInputError("--size", f"must be a positive length in mm (got {args.size})")
+    if args.focal_px is not None and not (args.focal_px > 0 and math.isfinite(args.focal_px)):
+        raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
+    if args.fov is not None and not 1 <= args.fov <= 170:
+        raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from recognition.batch import RunOptions, run_batch
+
+    _check_run_options(args)
+    result = run_batch(
+        args.inputs, args.out, workers=args.workers, scheduler=args.scheduler, masks_root=args.masks_root, resume=args.resume,
+        options=RunOptions(focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size), progress=not args.quiet, debug=args.debug,
+    )
+    failed = result.failed
+    done = len(result.records) - len(failed)
+    _say(args, f"{done}/{len(result.records)} photo(s) ok ({result.skipped} already done) in {result.seconds:.1f} s -> {args.out}/batch.jsonl")
+    for r in failed[:20]:
+        print(f"failed: {r['input']}: {r['status']}: {r['message']}", file=sys.stderr)
+    if len(failed) > 20:
+        print(f"failed: ... and {len(failed) - 20} more (see {args.out}/batch.jsonl)", file=sys.stderr)
+    return ExitCode.OK if not failed else ExitCode.INTERNAL
 
 
 def main(argv: Sequence[str] | None = None) -> int:
