@@ -232,8 +232,8 @@ def check_sweep(part: Part) -> None:
     _check_sweep(part, sweep_path(part))
 
 
-def _profile_wire(part: Part, edge: Edge):
-    """The unscaled profile at the start of the path, perpendicular to its tangent."""
+def _profile_wire(part: Part, edge: Edge, factor: float = 1.0):
+    """The profile, sized by ``factor``, at the start of the path, perpendicular to its tangent."""
     from build123d import Plane, Vector, Wire
 
     t0 = edge.tangent_at(0)
@@ -243,11 +243,11 @@ def _profile_wire(part: Part, edge: Edge):
         raise PartGraphError(f"{part.name}.trajectory.plane.normal", "is parallel to the trajectory")
     prof = part.profile
     if isinstance(prof, Circle):
-        return Wire.make_circle(prof.radius, Plane(origin=edge.position_at(0), x_dir=in_plane, z_dir=t0))
+        return Wire.make_circle(prof.radius * factor, Plane(origin=edge.position_at(0), x_dir=in_plane, z_dir=t0))
     assert isinstance(prof, Rectangle)
     a = math.radians(prof.angle_deg)
     x_dir = in_plane.normalized() * math.cos(a) + binormal.normalized() * math.sin(a)
-    return Wire.make_rect(prof.width, prof.height, Plane(origin=edge.position_at(0), x_dir=x_dir, z_dir=t0))
+    return Wire.make_rect(prof.width * factor, prof.height * factor, Plane(origin=edge.position_at(0), x_dir=x_dir, z_dir=t0))
 
 
 def build_part(part: Part) -> Solid:
@@ -261,16 +261,17 @@ def build_part(part: Part) -> Solid:
     path = sweep_path(part)
     _check_sweep(part, path)
     edge, law = path.edge, path.law
-    profile = _profile_wire(part, edge)
     constant = max(part.scales) - min(part.scales) <= 1e-12 * max(part.scales)
+    # Equal scales: sweep the sized profile itself (sized about its own centre, on the path).
+    profile = _profile_wire(part, edge, part.scales[0] if constant else 1.0)
     try:
         shell = BRepOffsetAPI_MakePipeShell(Wire([edge]).wrapped)
         shell.SetMode(gp_Dir(*part.trajectory.plane.normal))
         shell.SetTransitionMode(BRepBuilderAPI_TransitionMode.BRepBuilderAPI_RoundCorner)
         if constant:
-            # Equal scales: sweep the scaled profile itself, so a straight cylinder keeps
-            # an analytic cylindrical face that CAD tools recognise.
-            shell.Add(profile.scale(part.scales[0]).wrapped, False, False)
+            # No law, so a straight cylinder keeps an analytic cylindrical face that CAD
+            # tools recognise.
+            shell.Add(profile.wrapped, False, False)
         else:
             shell.SetLaw(profile.wrapped, law, False, False)
         shell.Build()

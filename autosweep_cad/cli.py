@@ -22,6 +22,8 @@ EPILOG = """\
 examples:
   autosweep build samples/mug.json -o out/mug     build a part graph into STEP/STL/3MF/GLB
   autosweep build samples/tap.json -o out/tap --formats step,stl
+  autosweep edit samples/mug.json -o out/mug2 --set body_0.profile.radius=30
+  autosweep print samples/mug.json -o out/cup --shell 2   one watertight, hollow solid to slice
   autosweep run photo.jpg --masks masks/ -o out/p  photo + part masks -> editable CAD
   autosweep synth 200 -o data/bench --seed 7       render 200 synthetic scenes with ground truth
 
@@ -72,10 +74,46 @@ def build_parser() -> argparse.ArgumentParser:
         type=_formats,
         default=None,
         metavar="LIST",
-        help="comma-separated subset of step,stl,3mf,glb,json (default: all)",
+        help="comma-separated subset of step,stl,3mf,glb,json,py (default: all; py = the build123d and CadQuery scripts)",
     )
     _common(p)
     p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser(
+        "edit",
+        help="edit a part graph (--set PATH=VALUE, --op NAME:PART[:ARGS]) and rebuild it",
+        description="Apply edits in the order given, check the result, then build it and write the same "
+        "files as `autosweep build` (parts.json is the edited graph). Nothing is written if an edit is bad.",
+        epilog="examples:\n  autosweep edit samples/mug.json -o out/mug2 --set body_0.profile.radius=30\n"
+        "  autosweep edit samples/mug.json -o out/mug3 --op height:body_0:120 --op swap:body_0\n\noperations:\n"
+        + "".join(f"  {usage}\n" for usage in _edit_usages()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("graph", type=Path, metavar="GRAPH.json", help="part graph file")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument("--set", dest="edits", action=_EditAction, default=[], metavar="PATH=VALUE", help="set a field, e.g. body_0.profile.radius=30 (repeatable)")
+    p.add_argument("--op", dest="edits", action=_EditAction, default=[], metavar="OP", help="a named operation, e.g. scale:body_0:1.5 (repeatable; see below)")
+    p.add_argument("--formats", type=_formats, default=None, metavar="LIST", help="as for build (default: all)")
+    _common(p)
+    p.set_defaults(func=cmd_edit)
+
+    p = sub.add_parser(
+        "print",
+        help="prepare a part graph for 3D printing: one fused solid on the bed, optionally hollow",
+        description="Fuse the parts into one watertight solid standing on the bed (z = 0), in mm; --shell hollows it "
+        "(cups, mugs and vases stay open at the top). Reports walls thinner than --min-wall. Writes print.stl, "
+        "print.3mf (one object, parts named) and print.json (the report).",
+        epilog="examples:\n  autosweep print samples/mug.json -o out/mug-print\n  autosweep print samples/mug.json -o out/mug-cup --shell 2\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("graph", type=Path, metavar="GRAPH.json", help="part graph file")
+    p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
+    p.add_argument("--shell", type=float, default=None, metavar="MM", help="hollow with this wall thickness (default: solid)")
+    p.add_argument("--base", choices=["auto", "none"], default="auto", help="auto: cut a flat base where too little touches the bed (default auto)")
+    p.add_argument("--closed", action="store_true", help="with --shell: keep the top of a vessel closed")
+    p.add_argument("--min-wall", type=float, default=0.8, metavar="MM", help="report walls and features thinner than this (default 0.8)")
+    _common(p)
+    p.set_defaults(func=cmd_print)
 
     p = sub.add_parser(
         "run",
@@ -179,6 +217,76 @@ def cmd_build(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
     _say(args, f"built {len(model.parts)} part(s) of '{graph.name}' in {t1 - t0:.2f} s, exported in {t2 - t1:.2f} s")
     for path in written:
+        _say(args, f"  {path}")
+    return ExitCode.OK
+
+
+class _EditAction(argparse.Action):
+    """--set and --op share one list, so edits apply in the order given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        edits = list(getattr(namespace, self.dest, None) or [])
+        edits.append(("set" if option_string == "--set" else "op", values))
+        setattr(namespace, self.dest, edits)
+
+
+#: ``autosweep edit --op`` spellings, for the help text (edit.py loads numpy, so the help
+#: keeps its own copy; a test checks that it names every operation of edit.OPERATIONS).
+EDIT_OPERATIONS = (
+    "scale:PART:FACTOR               uniform, with the part's children",
+    "stretch:PART:FACTOR             along the axis only",
+    "length:PART:MM                  axis arc length",
+    "height:PART:MM                  extent along Z",
+    "size:PART:radius=MM | width=MM,height=MM[,angle_deg=DEG]",
+    "taper:PART:RATIO | S0,S1,...    end/start scale, or the scale law",
+    "bend:PART:DEGREES               the axis into an arc (0 straightens)",
+    "straighten:PART",
+    "move:PART:DX,DY,DZ              with the part's children",
+    "rotate:PART:AXIS:DEGREES        AXIS x, y, z or ax,ay,az; about the first point",
+    "swap:PART[:radius=MM | width=MM,height=MM]   circle <-> rectangle",
+    "duplicate:PART:NEW[:DX,DY,DZ]",
+    "delete:PART",
+    "add:PART.json | add:{...part JSON...}",
+)
+
+
+def _edit_usages() -> tuple[str, ...]:
+    return EDIT_OPERATIONS
+
+
+def cmd_edit(args: argparse.Namespace) -> int:
+    from .build import build_model
+    from .edit import edit_graph
+    from .export import Format, write_outputs
+    from .graph import load_graph
+    from .staging import check_output_dir
+
+    graph = load_graph(args.graph)
+    check_output_dir(args.out)
+    if not args.edits:
+        raise BadInputError("edit", "no edits given (use --set PATH=VALUE or --op OP)")
+    edited = edit_graph(graph, args.edits)
+    model = build_model(edited)
+    written = write_outputs(model, args.out, args.formats or list(Format))
+    _say(args, f"{len(args.edits)} edit(s) applied to '{graph.name}', {len(model.parts)} part(s) built")
+    for path in written:
+        _say(args, f"  {path}")
+    return ExitCode.OK
+
+
+def cmd_print(args: argparse.Namespace) -> int:
+    from .graph import load_graph
+    from .printing import PrintOptions, prepare_print
+    from .staging import check_output_dir
+
+    graph = load_graph(args.graph)
+    check_output_dir(args.out)
+    options = PrintOptions(shell_mm=args.shell, base=args.base, open_top=not args.closed, min_wall_mm=args.min_wall).check()
+    report = prepare_print(graph, args.out, options)
+    for w in report.thin:
+        print(f"warning: {w}", file=sys.stderr)
+    _say(args, report.summary())
+    for path in report.files:
         _say(args, f"  {path}")
     return ExitCode.OK
 

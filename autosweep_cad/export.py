@@ -8,8 +8,11 @@ every file is written (see :mod:`autosweep_cad.staging`).
 * ``model.stl``: binary, millimetres, every part a closed shell.
 * ``model.3mf``: one printable object whose volumes are the named parts, so a slicer
   keeps their relative placement.
-* ``model.glb``: one named node per part, for viewers.
+* ``model.glb``: one named node per part, for viewers; with a photo and its camera,
+  textured from the photo (:mod:`autosweep_cad.texture`).
 * ``parts.json``: the normalized part graph.
+* ``model_build123d.py`` and ``model_cadquery.py``: standalone parametric scripts that
+  rebuild the solids (:mod:`autosweep_cad.scripts`).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ class Format(str, Enum):
     THREEMF = "3mf"
     GLB = "glb"
     GRAPH = "json"
+    SCRIPTS = "py"
 
 
 FILENAMES = {
@@ -50,6 +54,7 @@ FILENAMES = {
     Format.THREEMF: "model.3mf",
     Format.GLB: "model.glb",
     Format.GRAPH: "parts.json",
+    Format.SCRIPTS: "model_build123d.py",  # and model_cadquery.py
 }
 
 
@@ -159,18 +164,35 @@ def write_3mf(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None
         raise ExportError(str(path), f"cannot write 3MF ({err.strerror})") from err
 
 
-def write_glb(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None], path: Path) -> None:
-    """Binary glTF, one named node per part (trimesh does the glTF encoding)."""
+def write_glb(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None], path: Path, *, textures=None) -> None:
+    """Binary glTF, one named node per part (trimesh does the glTF encoding).
+
+    ``textures``, one :class:`autosweep_cad.texture.PartTexture` per part (or None), gives
+    each part texture coordinates into a shared photo.
+    """
     import trimesh
 
     scene = trimesh.Scene()
-    for (name, mesh), color in zip(meshes, colors):
-        rgb = [int((color or DEFAULT_GREY)[i : i + 2], 16) for i in (1, 3, 5)]
-        material = trimesh.visual.material.PBRMaterial(
-            name=name, baseColorFactor=[*rgb, 255], metallicFactor=0.0, roughnessFactor=0.6
-        )
-        tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-        tm.visual = trimesh.visual.TextureVisuals(material=material)
+    image = None
+    if textures is not None:
+        from PIL import Image
+
+        image = Image.fromarray(textures[0].image)
+    for k, ((name, mesh), color) in enumerate(zip(meshes, colors)):
+        if textures is not None:
+            tex = textures[k]
+            material = trimesh.visual.material.PBRMaterial(
+                name=name, baseColorTexture=image, metallicFactor=0.0, roughnessFactor=0.8
+            )
+            tm = trimesh.Trimesh(tex.vertices, tex.faces, process=False)
+            tm.visual = trimesh.visual.TextureVisuals(uv=tex.uv, material=material)
+        else:
+            rgb = [int((color or DEFAULT_GREY)[i : i + 2], 16) for i in (1, 3, 5)]
+            material = trimesh.visual.material.PBRMaterial(
+                name=name, baseColorFactor=[*rgb, 255], metallicFactor=0.0, roughnessFactor=0.6
+            )
+            tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+            tm.visual = trimesh.visual.TextureVisuals(material=material)
         scene.add_geometry(tm, node_name=name, geom_name=name)
     try:
         Path(path).write_bytes(scene.export(file_type="glb"))
@@ -178,11 +200,16 @@ def write_glb(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None
         raise ExportError(str(path), f"cannot write GLB ({err.strerror})") from err
 
 
-def write_into(model: Model, folder: Path, formats: Iterable[Format] = tuple(Format)) -> list[str]:
-    """Write the chosen files into ``folder`` (a staging folder); returns their names."""
+def write_into(model: Model, folder: Path, formats: Iterable[Format] = tuple(Format), *, photo: np.ndarray | None = None) -> list[str]:
+    """Write the chosen files into ``folder`` (a staging folder); returns their names.
+
+    ``photo`` : (h, w, 3) uint8, the image the graph's camera saw: ``model.glb`` is then
+    textured from it (a graph without a camera keeps the plain colours).
+    """
     formats = list(formats)
     meshes = mesh_model(model) if {Format.STL, Format.THREEMF, Format.GLB} & set(formats) else []
     colors = [bp.part.color for bp in model.parts]
+    names: list[str] = []
     for fmt in formats:
         target = folder / FILENAMES[fmt]
         if fmt is Format.STEP:
@@ -192,10 +219,21 @@ def write_into(model: Model, folder: Path, formats: Iterable[Format] = tuple(For
         elif fmt is Format.THREEMF:
             write_3mf(meshes, colors, target, title=model.graph.name)
         elif fmt is Format.GLB:
-            write_glb(meshes, colors, target)
+            textures = None
+            if photo is not None and model.graph.camera is not None:
+                from .texture import project_photo
+
+                textures = project_photo(model.graph, meshes, photo)
+            write_glb(meshes, colors, target, textures=textures)
         elif fmt is Format.GRAPH:
             target.write_text(model.graph.to_json())
-    return [FILENAMES[f] for f in formats]
+        elif fmt is Format.SCRIPTS:
+            from .scripts import write_scripts
+
+            names.extend(write_scripts(model.graph, folder))
+            continue
+        names.append(FILENAMES[fmt])
+    return names
 
 
 def write_outputs(model: Model, out_dir: Path, formats: Iterable[Format] = tuple(Format)) -> list[Path]:

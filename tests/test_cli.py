@@ -39,7 +39,7 @@ def test_build_writes_every_file(tmp_path, capsys):
     code, out, err = run(["build", MUG, "-o", tmp_path / "mug"], capsys)
     assert code == 0, err
     assert sorted(p.name for p in (tmp_path / "mug").iterdir()) == [
-        "model.3mf", "model.glb", "model.step", "model.stl", "parts.json"]
+        "model.3mf", "model.glb", "model.step", "model.stl", "model_build123d.py", "model_cadquery.py", "parts.json"]
     assert "built 2 part(s)" in out
     assert [p.name for p in tmp_path.iterdir()] == ["mug"], "no staging folder left behind"
 
@@ -185,5 +185,5 @@ def test_library_api_matches_cli(tmp_path):
     model = build_model(load_graph(MUG))
     paths = write_outputs(model, tmp_path / "api")
     assert all(p.is_file() for p in paths)
-    assert [p.name for p in paths] == ["model.step", "model.stl", "model.3mf", "model.glb", "parts.json"]
+    assert [p.name for p in paths] == ["model.step", "model.stl", "model.3mf", "model.glb", "parts.json", "model_build123d.py", "model_cadquery.py"]
     assert math.isclose(model.parts[0].solid.volume, math.pi * 40**2 * 95, rel_tol=1e-6)

@@ -32,7 +32,8 @@ def exported(request, tmp_path_factory):
 
 def test_all_files_written(exported):
     _, _, out = exported
-    assert sorted(p.name for p in out.iterdir()) == ["model.3mf", "model.glb", "model.step", "model.stl", "parts.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "model.3mf", "model.glb", "model.step", "model.stl", "model_build123d.py", "model_cadquery.py", "parts.json"]
 
 
 def test_step_reads_back_with_one_valid_named_solid_per_part(exported):
