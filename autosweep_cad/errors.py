@@ -7,7 +7,10 @@ so ``--debug`` still shows the OpenCascade cause.
 
 from __future__ import annotations
 
+import re
 from enum import IntEnum
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 class ExitCode(IntEnum):
@@ -27,7 +30,9 @@ class AutosweepError(Exception):
     def __init__(self, where: str, what: str) -> None:
         self.where = where
         self.what = what
-        super().__init__(f"{where}: {what}" if where else what)
+        text = f"{where}: {what}" if where else what
+        # One line, whatever a file name or a field holds: control characters are escaped.
+        super().__init__(_CONTROL.sub(lambda m: repr(m.group())[1:-1], text))
 
 
 class BadInputError(AutosweepError):
@@ -59,3 +64,13 @@ class ExportError(AutosweepError):
     """Writing an output file failed."""
 
     exit_code = ExitCode.INTERNAL
+
+
+class WeightsError(AutosweepError):
+    """A network's weights file is missing, corrupt or made for another network.
+
+    User-given weights (``--weights``) are bad input; the shipped ones failing is an
+    install problem, and says so.
+    """
+
+    exit_code = ExitCode.BAD_INPUT

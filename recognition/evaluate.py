@@ -34,10 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from autosweep_cad.errors import AutosweepError, BadInputError
+from autosweep_cad.errors import AutosweepError, BadInputError, NothingFoundError
 from autosweep_cad.graph import PartGraph, load_graph
 
-from .masks import load_photo, read_masks
+from .masks import MaskClass, load_photo, read_masks
+from .metrics import MaskScores
 from .modeling import model_from_masks
 from .preview import graph_mesh, model_silhouette, overlay
 from .render import world_to_camera
@@ -54,10 +55,11 @@ class EvalConfig:
     masks: str = "given"
     limit: int | None = None
 
+    #: With predicted masks: run GeoNet's stage 2 (boundary refinement).
+    refine: bool = True
+
     def check(self) -> EvalConfig:
-        if self.masks == "predicted":
-            raise BadInputError("--masks", "predicted masks need the segmentation network, which is not trained yet; use --masks given")
-        if self.masks != "given":
+        if self.masks not in ("given", "predicted"):
             raise BadInputError("--masks", f"must be given or predicted (got {self.masks})")
         return self
 
@@ -119,17 +121,31 @@ def _valid_and_watertight(graph: PartGraph) -> bool:
     return all(bp.solid.is_valid for bp in model.parts) and all(mesh_part(p).open_edges() == 0 for p in graph.parts)
 
 
-def _score(name: str, photo: np.ndarray, masks_dir: Path, focal: float | None, truth_pts: np.ndarray | None, rng) -> dict:
+def _score(name: str, photo: np.ndarray, masks_dir: Path, focal: float | None, truth_pts: np.ndarray | None, rng, cfg: EvalConfig, mask_scores: MaskScores) -> dict:
+    """One scene. With predicted masks, the mask metrics accumulate in ``mask_scores`` and
+    the silhouette is scored against the *given* masks (the truth), not the predicted ones."""
+    from .run import segmenter, trajectory_classifier
+
     row: dict = {"scene": name}
     t0 = time.perf_counter()
     try:
-        masks = read_masks(masks_dir, shape=photo.shape[:2])
-        res = model_from_masks(masks, focal_px=focal)
+        given = read_masks(masks_dir, shape=photo.shape[:2])
+        masks = given
+        if cfg.masks == "predicted":
+            try:
+                seg = segmenter(cfg.refine)(photo)
+            except NothingFoundError:
+                mask_scores.add([(i.cls, i.mask) for i in given.instances], [])
+                raise
+            masks = seg.masks
+            mask_scores.add([(i.cls, i.mask) for i in given.instances], [(i.cls, i.mask, seg.scores[i.name]) for i in masks.instances])
+            row["mask_iou"] = {c: _iou(np.any([i.mask for i in masks.of(c)] or [np.zeros(photo.shape[:2], bool)], 0), np.any([i.mask for i in given.of(c)] or [np.zeros(photo.shape[:2], bool)], 0)) for c in MaskClass if given.of(c)}
+        res = model_from_masks(masks, focal_px=focal, classifier=trajectory_classifier())
     except AutosweepError as err:
         return {**row, "status": "no_part" if err.exit_code == 3 else "error", "message": str(err)}
     seconds = time.perf_counter() - t0
-    union = np.zeros((masks.height, masks.width), dtype=bool)
-    for inst in masks.instances:
+    union = np.zeros((given.height, given.width), dtype=bool)
+    for inst in given.instances:
         union |= inst.mask
     row.update(
         status="ok",
@@ -172,6 +188,7 @@ def evaluate(set_dir: Path, out: Path, cfg: EvalConfig = EvalConfig(), *, progre
     if cfg.limit:
         scenes = scenes[: cfg.limit]
     rng = np.random.default_rng(0)
+    mask_scores = MaskScores()
     rows = []
     for d in tqdm(scenes, desc="eval", unit="scene", disable=not progress):
         if kind == "synthetic":
@@ -180,7 +197,7 @@ def evaluate(set_dir: Path, out: Path, cfg: EvalConfig = EvalConfig(), *, progre
             gt = np.load(d / "gt.npz")
             pts = surface_samples(gt["vertices"].astype(float), gt["faces"], SAMPLES, rng)
             photo = load_photo(d / "image.jpg")
-            row = _score(d.name, photo, d / "masks", truth.camera.fx if cfg.known_camera else None, pts, rng)
+            row = _score(d.name, photo, d / "masks", truth.camera.fx if cfg.known_camera else None, pts, rng, cfg, mask_scores)
             row.update(group=meta["group"], family=meta["family"], style=meta["style"])
             if "focal_px" in row:
                 row["focal_err"] = abs(row["focal_px"] - truth.camera.fx) / truth.camera.fx
@@ -188,14 +205,16 @@ def evaluate(set_dir: Path, out: Path, cfg: EvalConfig = EvalConfig(), *, progre
             image = next((p for p in sorted(d.iterdir()) if p.stem == "image"), None)
             if image is None:
                 raise BadInputError(str(d), "has no image.* file")
-            row = _score(d.name, load_photo(image), d / "masks", None, None, rng)
+            row = _score(d.name, load_photo(image), d / "masks", None, None, rng, cfg, mask_scores)
             row.update(group="real", family="real", style="photo")
         rows.append(row)
     summary = _summarize(rows)
+    if cfg.masks == "predicted":
+        summary["masks"] = mask_scores.summary()
     with staged_dir(Path(out)) as stage:
         _plots(rows, stage)
         public = [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows]
-        report = {"set": str(set_dir), "kind": kind, "known_camera": cfg.known_camera, "summary": summary, "rows": public}
+        report = {"set": str(set_dir), "kind": kind, "known_camera": cfg.known_camera, "masks": cfg.masks, "refine": cfg.refine, "summary": summary, "rows": public}
         (stage / "report.json").write_text(json.dumps(report, indent=1) + "\n")
         (stage / "report.md").write_text(_markdown(report))
     return report
@@ -245,11 +264,25 @@ def _markdown(report: dict) -> str:
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for g, s in report["summary"].items():
+        if g == "masks":
+            continue
         lines.append(
             f"| {g} | {s['scenes']} | {s['modeled']} | {s['no_part']} | {s['errors']} | {_fmt(s.get('iou_mean'))} | "
             f"{_fmt(s.get('err3d_median'), True)} | {_fmt(s.get('err3d_mean'), True)} | {_fmt(s.get('focal_err_median'), True)} | "
             f"{_fmt(s.get('valid_rate'), True)} | {_fmt(s.get('seconds_per_part_median'))} |"
         )
+    masks = report["summary"].get("masks")
+    if masks:
+        classes = [c.value for c in MaskClass]
+        lines += [
+            "",
+            f"Predicted masks (GeoNet, refinement {'on' if report.get('refine', True) else 'off'}) against the given ones:",
+            "",
+            "| measure | " + " | ".join(classes) + " | mean |",
+            "|---|" + "---:|" * (len(classes) + 1),
+        ]
+        for key, label in (("iou", "mask IoU"), ("ap50", "AP@0.5"), ("ap70", "AP@0.7"), ("ap90", "AP@0.9")):
+            lines.append(f"| {label} | " + " | ".join(_fmt(masks.get(f"{key}_{c}")) for c in classes) + f" | {_fmt(masks.get(f'{key}_mean'))} |")
     overall = report["summary"].get("all", {}).get("stage_seconds_mean", {})
     if overall:
         lines += ["", "Mean seconds per stage: " + ", ".join(f"{k} {v:.3f}" for k, v in overall.items()) + "."]

@@ -128,8 +128,17 @@ def _line_exit(mask: np.ndarray, k: Intrinsics, start: np.ndarray, direction: np
     return float(ts[i])
 
 
-def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsics) -> _Fitted:
-    """A body capped by a visible profile: fit the profile, the axis and the sweep."""
+#: P(curved) from the trajectory classifier below / above which only one reading is fitted;
+#: in between, both are, and the silhouette decides.
+CURVED_UNSURE = (0.2, 0.8)
+
+
+def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsics, p_curved: float | None = None) -> _Fitted:
+    """A body capped by a visible profile: fit the profile, the axis and the sweep.
+
+    ``p_curved`` is the trajectory classifier's probability that the axis is curved
+    (None: no classifier; the skeleton's shape and the silhouette decide).
+    """
     cyl = body.cls.is_cylinder
     if cyl:
         circle, a = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
@@ -162,14 +171,19 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
             path2 = path2[np.argmax(outside) :]
         path2 = np.vstack([start2, path2])
     u2 = k.project(np.array([start, start + a * size0]))
-    straight = len(path2) < 4 or axis_mod.follows_line(path2, start2, u2[1] - u2[0])
+    sure = p_curved is not None and not CURVED_UNSURE[0] <= p_curved <= CURVED_UNSURE[1]
+    if len(path2) < 4 or (sure and p_curved < CURVED_UNSURE[0]):
+        straight = True
+    elif sure:
+        straight = False
+    else:
+        straight = axis_mod.follows_line(path2, start2, u2[1] - u2[0])
     kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
     a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
     ref_line = ref - (ref @ a_line) * a_line
     ref_line /= np.linalg.norm(ref_line)
-    straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     if straight:
-        return straight_fit
+        return _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
     # runs across it), so keep the curved reading only if it explains the mask better.
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
@@ -178,6 +192,9 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     pts3 = rays * ((ref @ start) / (rays @ ref))[:, None]
     pts3[0] = start
     curved_fit = _Fitted(body, kind, sweep_axis(pts3, union, k, ref=ref, size0=size0, half=half), ref, False, prof)
+    if sure:
+        return curved_fit
+    straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     if _silhouette_iou([curved_fit], k, union) > _silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit
@@ -363,7 +380,7 @@ def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
 
 
-def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list[_Fitted]:
+def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved: dict[str, float] | None = None) -> list[_Fitted]:
     fitted: dict[str, _Fitted] = {}
     for body in masks.bodies:
         profs = labels.profiles_of[body.name]
@@ -374,7 +391,7 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str]) -> list
             warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest ({prof.name})")
         union = body.mask | prof.mask
         try:
-            fitted[body.name] = _fit_body(body, prof, union, k)
+            fitted[body.name] = _fit_body(body, prof, union, k, (curved or {}).get(body.name))
         except BadInputError as err:  # a degenerate profile: model the body without it
             warnings.append(f"{err}; {body.name} modeled as a profile-less part")
     for body in masks.bodies:
@@ -458,7 +475,7 @@ def _downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
     return MaskSet(w, h, inst, masks.warnings), w / masks.width
 
 
-def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
+def estimate_focal(masks: MaskSet, labels, cx: float, cy: float, curved: dict[str, float] | None = None) -> float:
     """Focal length (pixels, at the masks' resolution) that best explains the masks.
 
     A rectangle's orthogonal vanishing directions give it directly; otherwise it is the
@@ -495,7 +512,7 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
         f = 0.5 * small.height / math.tan(math.radians(fov) / 2)
         k = Intrinsics(f, small.width / 2, small.height / 2)
         try:
-            fitted = _fit_all(small, small_labels, k, [])
+            fitted = _fit_all(small, small_labels, k, [], curved)
         except (BadInputError, ValueError, np.linalg.LinAlgError):
             return -1.0
         return _silhouette_iou(fitted, k, target) if fitted else -1.0
@@ -647,8 +664,14 @@ def model_from_masks(
     focal_px: float | None = None,
     size_mm: float = DEFAULT_SIZE_MM,
     name: str = "model",
+    classifier=None,
 ) -> ModelingResult:
-    """The modeling stage: validated masks in, a validated part graph out."""
+    """The modeling stage: validated masks in, a validated part graph out.
+
+    ``classifier``: the straight/curved trajectory classifier
+    (:class:`recognition.trajectory_class.TrajectoryClassifier`, or anything with its
+    ``p_curved(body, profiles)``); None leaves the choice to the geometry.
+    """
     t0 = time.perf_counter()
     full_w, full_h = masks.width, masks.height
     masks, work_scale = _downsample(masks, WORK_PX)
@@ -659,10 +682,16 @@ def model_from_masks(
     t1 = time.perf_counter()
     cx, cy = masks.width / 2, masks.height / 2
     estimated = focal_px is None
-    f = estimate_focal(masks, labels, cx, cy) if estimated else float(focal_px) * work_scale
+    curved = None
+    if classifier is not None:
+        profiles = np.zeros((masks.height, masks.width), bool)
+        for p in masks.profiles:
+            profiles |= p.mask
+        curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
+    f = estimate_focal(masks, labels, cx, cy, curved) if estimated else float(focal_px) * work_scale
     t2 = time.perf_counter()
     k = Intrinsics(f, cx, cy)
-    fitted = _fit_all(masks, labels, k, warnings)
+    fitted = _fit_all(masks, labels, k, warnings, curved)
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
     t3 = time.perf_counter()

@@ -1,18 +1,78 @@
-"""``autosweep run``: photo (+ masks) in, every output file written atomically."""
+"""``autosweep run``: photo (+ masks) in, every output file written atomically.
+
+Two entries, one path: :func:`run_photo` segments the photo with GeoNet
+(:mod:`recognition.segment`) and :func:`run_with_masks` reads the user's masks; both then
+model, build and write the same files (the masks used, in ``OUT/masks/``, included).
+"""
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import replace
+from functools import lru_cache
 from pathlib import Path
+
+import numpy as np
 
 from autosweep_cad.staging import check_output_dir, staged_dir
 
-from .masks import MaskError, load_photo, read_masks, write_masks
+from .masks import MaskError, MaskSet, load_photo, read_masks, write_masks
 from .modeling import ModelingResult, model_from_masks
 
-__all__ = ["run_with_masks"]
+__all__ = ["run_with_masks", "run_photo", "segmenter", "trajectory_classifier"]
+
+
+@lru_cache(maxsize=2)
+def segmenter(refine: bool = True):
+    """The shipped GeoNet (+ refinement), loaded once per process."""
+    from .segment import Segmenter
+
+    return Segmenter(refine=None if refine else False)
+
+
+@lru_cache(maxsize=1)
+def trajectory_classifier():
+    """The shipped straight/curved LeNet, loaded once per process."""
+    from .trajectory_class import TrajectoryClassifier
+
+    return TrajectoryClassifier()
+
+
+def _focal(image: np.ndarray, focal_px: float | None, fov_deg: float | None) -> float | None:
+    if fov_deg is not None:
+        return 0.5 * image.shape[0] / math.tan(math.radians(fov_deg) / 2)
+    return focal_px
+
+
+def _name(photo: Path) -> str:
+    stem = Path(photo).stem
+    return stem if stem.isidentifier() else "model"
+
+
+def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, size_mm, scores: dict | None, seconds: dict) -> ModelingResult:
+    from PIL import Image
+
+    from autosweep_cad.build import build_model
+    from autosweep_cad.export import write_into
+
+    from .preview import overlay
+
+    t1 = time.perf_counter()
+    result = model_from_masks(mask_set, focal_px=focal_px, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
+    t2 = time.perf_counter()
+    model = build_model(result.graph)
+    t3 = time.perf_counter()
+    with staged_dir(out) as stage:
+        write_into(model, stage)
+        Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png")
+        write_masks(mask_set, stage / "masks")
+        if scores is not None:
+            (stage / "masks" / "scores.json").write_text(json.dumps(scores, indent=1, sort_keys=True))
+    t4 = time.perf_counter()
+    seconds = {**seconds, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
+    return replace(result, seconds=seconds)
 
 
 def run_with_masks(
@@ -28,30 +88,35 @@ def run_with_masks(
 
     Returns the modeling result, its ``seconds`` extended to every stage of the run.
     """
-    from PIL import Image
-
-    from autosweep_cad.build import build_model
-    from autosweep_cad.export import write_into
-
-    from .preview import overlay
-
     t0 = time.perf_counter()
     check_output_dir(out)
     image = load_photo(photo)
     mask_set = read_masks(masks, shape=image.shape[:2])
     if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
         raise MaskError(str(masks), f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}")
-    if fov_deg is not None:
-        focal_px = 0.5 * image.shape[0] / math.tan(math.radians(fov_deg) / 2)
+    seconds = {"read": time.perf_counter() - t0}
+    return _model_and_write(image, mask_set, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=None, seconds=seconds)
+
+
+def run_photo(
+    photo: Path,
+    out: Path,
+    *,
+    focal_px: float | None = None,
+    fov_deg: float | None = None,
+    size_mm: float = 100.0,
+    refine: bool = True,
+) -> ModelingResult:
+    """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
+
+    Raises :class:`~autosweep_cad.errors.NothingFoundError` (``no part found``) when the
+    network finds no body, before anything is written.
+    """
+    t0 = time.perf_counter()
+    check_output_dir(out)
+    image = load_photo(photo)
     t1 = time.perf_counter()
-    result = model_from_masks(mask_set, focal_px=focal_px, size_mm=size_mm, name=Path(photo).stem if Path(photo).stem.isidentifier() else "model")
-    t2 = time.perf_counter()
-    model = build_model(result.graph)
-    t3 = time.perf_counter()
-    with staged_dir(out) as stage:
-        write_into(model, stage)
-        Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png")
-        write_masks(mask_set, stage / "masks")
-    t4 = time.perf_counter()
-    seconds = {"read": t1 - t0, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
-    return replace(result, seconds=seconds)
+    seg = segmenter(refine)(image)
+    seconds = {"read": t1 - t0, **seg.seconds}
+    result = _model_and_write(image, seg.masks, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=seg.scores, seconds=seconds)
+    return replace(result, warnings=(*seg.masks.warnings, *result.warnings))

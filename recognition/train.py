@@ -1,0 +1,210 @@
+"""``autosweep train``: train the recognition networks on `autosweep synth` data, on a CPU.
+
+One config dataclass per network, read from a TOML file (``--config``), so a run is
+reproducible from its file and seed. Every run writes into its ``out`` folder:
+
+- ``<task>.pt``         the checkpoint (see :mod:`recognition.weights`), rewritten at
+                        every evaluation, so a stopped run keeps its last good weights
+- ``log.jsonl``         one line per logged step: losses, learning rate, seconds; one per
+                        evaluation: the validation metrics
+- ``curves.png``        loss and validation curves against training time
+
+Tasks: ``geonet`` (stage 1 segmentation, :mod:`recognition.geonet`), ``refine`` (the
+boundary refinement, :mod:`recognition.refine`) and ``trajectory`` (the straight/curved
+LeNet, :mod:`recognition.trajectory_class`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import time
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from autosweep_cad.errors import BadInputError
+
+__all__ = ["TrainConfig", "load_config", "train"]
+
+TASKS = ("geonet", "refine", "trajectory")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    task: str = "geonet"
+    #: `autosweep synth` folders to train on and to validate on (a different seed).
+    train_set: str = "data/train"
+    val_set: str = "data/val"
+    #: Where the packed array caches go (one subfolder per set).
+    cache_dir: str = "data/cache"
+    out: str = "runs/geonet"
+    seed: int = 0
+    steps: int = 4000
+    batch: int = 8
+    #: Training crop (pixels) cut from the cached images after random scaling.
+    crop: int = 192
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    warmup: int = 200
+    log_every: int = 25
+    eval_every: int = 500
+    #: Validation images scored at each evaluation.
+    eval_images: int = 200
+    threads: int = 2
+    #: Data-loading processes beside the training one.
+    workers: int = 1
+    #: The network's own config (a dict of the network config's fields).
+    net: dict = field(default_factory=dict)
+
+    def check(self) -> TrainConfig:
+        if self.task not in TASKS:
+            raise BadInputError("task", f"unknown task '{self.task}' (choose from {', '.join(TASKS)})")
+        for name in ("steps", "batch", "crop", "log_every", "eval_every", "eval_images", "threads"):
+            if getattr(self, name) <= 0:
+                raise BadInputError(name, f"must be > 0 (got {getattr(self, name)})")
+        if not (0 < self.lr < 1):
+            raise BadInputError("lr", f"must be within (0, 1) (got {self.lr})")
+        return self
+
+
+def load_config(path: Path | None, **overrides) -> TrainConfig:
+    """A :class:`TrainConfig` from a TOML file (all keys optional) and CLI overrides."""
+    data: dict = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError as err:
+            raise BadInputError(str(path), "config file not found") from err
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise BadInputError(str(path), f"not a TOML file ({err})") from err
+    known = {f.name for f in fields(TrainConfig)}
+    unknown = set(data) - known
+    if unknown:
+        raise BadInputError(str(path), f"unknown config key(s): {', '.join(sorted(unknown))}")
+    try:
+        cfg = TrainConfig(**data)
+    except TypeError as err:
+        raise BadInputError(str(path), str(err)) from err
+    return replace(cfg, **{k: v for k, v in overrides.items() if v is not None}).check()
+
+
+class _Log:
+    def __init__(self, path: Path, progress: bool):
+        self.path, self.progress = path, progress
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.file = path.open("a")
+
+    def write(self, row: dict) -> None:
+        self.file.write(json.dumps(row) + "\n")
+        self.file.flush()
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _schedule(step: int, cfg: TrainConfig) -> float:
+    """Linear warm-up, then cosine decay to 2% of the peak."""
+    if step < cfg.warmup:
+        return (step + 1) / cfg.warmup
+    t = (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup)
+    return 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * t))
+
+
+def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict:
+    """Run one training job; returns the final validation metrics."""
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    # Denormal floats slow CPU convolutions several-fold once weights get small.
+    torch.set_flush_denormal(True)
+    if cfg.task == "geonet":
+        from .train_geonet import GeoNetJob as Job
+    elif cfg.task == "refine":
+        from .refine import RefineJob as Job
+    else:
+        from .trajectory_class import TrajectoryJob as Job
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
+    log = _Log(out / "log.jsonl", progress)
+    job = Job(cfg)
+    provenance = {"command": command, "config": asdict(cfg), "commit": _git_commit(), "torch": torch.__version__}
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=cfg.steps, desc=f"train {cfg.task}", unit="step", disable=not progress)
+    t0 = time.perf_counter()
+    metrics: dict = {}
+    sums: dict[str, float] = {}
+    for step, batch in enumerate(job.batches()):
+        if step >= cfg.steps:
+            break
+        lr = cfg.lr * _schedule(step, cfg)
+        for g in job.optimizer.param_groups:
+            g["lr"] = lr
+        losses = job.step(batch)
+        for k, v in losses.items():
+            sums[k] = sums.get(k, 0.0) + v
+        bar.update(1)
+        if (step + 1) % cfg.log_every == 0:
+            row = {"step": step + 1, "seconds": round(time.perf_counter() - t0, 1), "lr": lr, **{k: v / cfg.log_every for k, v in sums.items()}}
+            log.write(row)
+            bar.set_postfix(loss=f"{row['loss']:.3f}")
+            sums = {}
+        if (step + 1) % cfg.eval_every == 0 or step + 1 == cfg.steps:
+            metrics = job.evaluate()
+            seconds = time.perf_counter() - t0
+            log.write({"step": step + 1, "seconds": round(seconds, 1), "eval": metrics})
+            job.save(out / f"{cfg.task}.pt", {**provenance, "steps": step + 1, "train_seconds": round(seconds, 1), "metrics": metrics})
+            plot_curves(out / "log.jsonl", out / "curves.png", title=cfg.task)
+            bar.write(f"step {step + 1}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if isinstance(v, float)))
+    bar.close()
+    return metrics
+
+
+def plot_curves(log_path: Path, png: Path, *, title: str) -> None:
+    """Training loss and validation metrics against training time (minutes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    # A resumed or restarted run appends; plot the last run only.
+    starts = [i for i, r in enumerate(rows) if i and r["step"] < rows[i - 1]["step"]]
+    rows = rows[starts[-1] :] if starts else rows
+    train_rows = [r for r in rows if "loss" in r]
+    eval_rows = [r for r in rows if "eval" in r]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    if train_rows:
+        t = [r["seconds"] / 60 for r in train_rows]
+        for k in [k for k in train_rows[0] if k.startswith("loss")]:
+            a.plot(t, [r[k] for r in train_rows], label=k, lw=1)
+        a.set_yscale("log")
+        a.set_xlabel("training time (min)")
+        a.set_title(f"{title}: training losses")
+        a.legend(fontsize=7)
+    if eval_rows:
+        t = [r["seconds"] / 60 for r in eval_rows]
+        for k, v in eval_rows[-1]["eval"].items():
+            if isinstance(v, float) and 0 <= v <= 1:
+                b.plot(t, [r["eval"].get(k, np.nan) for r in eval_rows], "o-", label=k, ms=3)
+        b.set_ylim(0, 1)
+        b.set_xlabel("training time (min)")
+        b.set_title("validation (held-out seed)")
+        b.legend(fontsize=7)
+        b.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,134 @@
+"""Training job for GeoNet stage 1 (driven by :func:`recognition.train.train`).
+
+Losses, per layer (body, profile):
+- class: cross-entropy plus soft Dice of the two part classes (profiles are small; Dice
+  keeps them from drowning in background pixels);
+- centre: CenterNet's penalty-reduced focal loss on the heat map;
+- offset: L1 on the pixels of instances, in units of ``OFFSET_SCALE`` pixels.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .dataset import SegmentationData, build_cache
+from .geonet import OFFSET_SCALE, GeoNet, GeoNetConfig
+from .instances import group_layer
+from .masks import MaskClass
+from .metrics import MaskScores
+from .train import TrainConfig
+from .weights import save_checkpoint
+
+__all__ = ["GeoNetJob", "FORMAT", "heads_to_instances"]
+
+FORMAT = "autosweep.geonet/1"
+LAYERS = ("body", "profile")
+_MASK_CLASS = {(0, 1): MaskClass.CYLINDER_BODY, (0, 2): MaskClass.CUBOID_BODY, (1, 1): MaskClass.CYLINDER_PROFILE, (1, 2): MaskClass.CUBOID_PROFILE}
+
+
+def _dice(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    prob = torch.softmax(logits, 1)[:, 1:]
+    onehot = F.one_hot(target, 3).permute(0, 3, 1, 2)[:, 1:].float()
+    inter = (prob * onehot).sum((0, 2, 3))
+    denom = prob.sum((0, 2, 3)) + onehot.sum((0, 2, 3))
+    return (1 - (2 * inter + 1) / (denom + 1)).mean()
+
+
+def _focal(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    p = torch.sigmoid(logit).clamp(1e-4, 1 - 1e-4)
+    pos = target > 0.99
+    neg_w = (1 - target) ** 4
+    loss = -(pos * (1 - p) ** 2 * torch.log(p) + (~pos) * neg_w * p**2 * torch.log(1 - p))
+    return loss.sum() / pos.sum().clamp(min=1)
+
+
+def geonet_loss(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    terms = {}
+    for i, name in enumerate(LAYERS):
+        target = batch[name]
+        terms[f"loss_{name}"] = F.cross_entropy(out[name], target) + _dice(out[name], target)
+        terms[f"loss_{name}_center"] = _focal(out["center"][:, i], batch[f"{name}_heat"])
+        inside = (batch[f"{name}_inst"] > 0).unsqueeze(1).float()
+        err = (out["offset"][:, 2 * i : 2 * i + 2] - batch[f"{name}_offset"] / OFFSET_SCALE).abs() * inside
+        terms[f"loss_{name}_offset"] = err.sum() / inside.sum().clamp(min=1) / 2
+    terms["loss"] = sum(terms.values())
+    return terms
+
+
+def heads_to_instances(out: dict[str, torch.Tensor], index: int = 0) -> list[tuple[MaskClass, np.ndarray, float, np.ndarray]]:
+    """Group one image's heads into ``(class, mask, score, prob)`` at the network's resolution."""
+    found = []
+    for layer, name in enumerate(LAYERS):
+        props = group_layer(out[name][index], out["center"][index, layer], out["offset"][index, 2 * layer : 2 * layer + 2], layer=layer)
+        found += [(_MASK_CLASS[layer, p.cls], p.mask, p.score, p.prob) for p in props]
+    return found
+
+
+def _true_instances(body: np.ndarray, prof: np.ndarray, classes: np.ndarray) -> list[tuple[MaskClass, np.ndarray]]:
+    out = []
+    for layer, inst in enumerate((body, prof)):
+        for k in np.unique(inst):
+            if k:
+                out.append((_MASK_CLASS[layer, int(classes[layer][k - 1])], inst == k))
+    return out
+
+
+class GeoNetJob:
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        self.net_cfg = GeoNetConfig.from_dict(cfg.net)
+        cache = Path(cfg.cache_dir)
+        self.train_cache = build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name)
+        self.val_cache = build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name)
+        self.net = GeoNet(self.net_cfg)
+        self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.data = SegmentationData(self.train_cache, crop=cfg.crop, sigma=self.net_cfg.center_sigma, seed=cfg.seed)
+
+    def batches(self):
+        from torch.utils.data import DataLoader
+
+        epoch = 0
+        while True:
+            self.data.epoch = epoch
+            gen = torch.Generator().manual_seed(self.cfg.seed * 1000 + epoch)
+            loader = DataLoader(self.data, batch_size=self.cfg.batch, shuffle=True, drop_last=True, num_workers=self.cfg.workers, generator=gen, worker_init_fn=_one_thread, persistent_workers=False)
+            for batch in loader:
+                yield batch
+            epoch += 1
+
+    def step(self, batch: dict) -> dict[str, float]:
+        self.net.train()
+        out = self.net(batch["image"])
+        terms = geonet_loss(out, batch)
+        self.optimizer.zero_grad(set_to_none=True)
+        terms["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), 5.0)
+        self.optimizer.step()
+        return {k: float(v.detach()) for k, v in terms.items()}
+
+    @torch.no_grad()
+    def evaluate(self) -> dict[str, float]:
+        self.net.eval()
+        c = self.val_cache
+        n = min(self.cfg.eval_images, len(c["image"]))
+        scores = MaskScores(thresholds=(0.5, 0.7))
+        for i in range(0, n, 8):
+            idx = range(i, min(n, i + 8))
+            x = torch.from_numpy(np.stack([np.asarray(c["image"][j]) for j in idx]).astype(np.float32) / 255).permute(0, 3, 1, 2)
+            out = self.net(x)
+            for b, j in enumerate(idx):
+                pred = [(cls, m, s) for cls, m, s, _ in heads_to_instances(out, b)]
+                scores.add(_true_instances(np.asarray(c["body"][j]), np.asarray(c["profile"][j]), np.asarray(c["classes"][j])), pred)
+        s = scores.summary()
+        return {k: round(float(v), 4) for k, v in s.items()}
+
+    def save(self, path: Path, provenance: dict) -> None:
+        save_checkpoint(path, FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)
+
+
+def _one_thread(_worker: int) -> None:
+    torch.set_num_threads(1)
