@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import lru_cache
@@ -271,6 +272,10 @@ class PartGraph:
             raise BadInputError(
                 source, f"not valid JSON (line {err.lineno}, column {err.colno}: {err.msg})"
             ) from err
+        except RecursionError as err:
+            raise BadInputError(source, f"not a part graph: nested deeper than {_MAX_DEPTH} levels") from err
+        except ValueError as err:  # e.g. an integer of more than 4300 digits
+            raise BadInputError(source, f"not valid JSON ({str(err).split(';')[0]})") from err
         return cls.from_dict(doc)
 
     def validated(self) -> PartGraph:
@@ -341,9 +346,12 @@ def _where(path: list[Any], doc: Any) -> str:
             name = node[key].get("name") if isinstance(node[key], dict) else None
             out = [name if isinstance(name, str) and _is_identifier(name) else f"parts[{key}]"]
         elif isinstance(key, int):
-            out[-1] = f"{out[-1]}[{key}]" if out else f"[{key}]"
+            if out:
+                out[-1] = f"{out[-1]}[{key}]"
+            else:
+                out.append(f"[{key}]")
         else:
-            out.append(str(key))
+            out.append(str(key) if _is_identifier(str(key)) else json.dumps(str(key)))
         try:
             node = node[key]
         except (KeyError, IndexError, TypeError):
@@ -355,10 +363,18 @@ def _is_identifier(name: str) -> bool:
     return _IDENTIFIER.fullmatch(name) is not None
 
 
+#: No part graph nests deeper than this (parts[i].trajectory.points[j][k] is 5 levels).
+_MAX_DEPTH = 16
+
+
 def _check_finite(node: Any, path: list[Any], root: Any = None) -> None:
     root = node if root is None else root
+    if len(path) > _MAX_DEPTH:
+        raise PartGraphError(_where(path[:_MAX_DEPTH], root), f"nested deeper than {_MAX_DEPTH} levels")
     if isinstance(node, float) and not math.isfinite(node):
         raise PartGraphError(_where(path, root), f"must be a finite number (got {node})")
+    if isinstance(node, int) and not isinstance(node, bool) and not -sys.float_info.max <= node <= sys.float_info.max:
+        raise PartGraphError(_where(path, root), f"must be a finite number (got an integer of {len(str(abs(node)))} digits)")
     if isinstance(node, dict):
         for k, v in node.items():
             _check_finite(v, path + [k], root)
@@ -388,6 +404,8 @@ def _schema_message(err: Any) -> str:
         return f"must be > {arg} (got {_describe(inst)})"
     if v == "minimum":
         return f"must be >= {arg} (got {_describe(inst)})"
+    if v == "maximum":
+        return f"must be <= {arg} (got {_describe(inst)})"
     if v in ("enum", "const"):
         options = arg if v == "enum" else [arg]
         return f"must be one of {', '.join(map(str, options))} (got {_describe(inst)})"

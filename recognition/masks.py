@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import json
 import re
+import struct
+from warnings import catch_warnings, simplefilter
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
@@ -29,6 +31,8 @@ _NAME = re.compile(r"^(cylinder_body|cylinder_profile|cuboid_body|cuboid_profile
 SPECK_FRACTION = 2e-4
 #: Largest photo accepted (pixels); beyond it decoding is refused (decompression bombs).
 MAX_PIXELS = 40_000_000
+#: Most instance masks read for one photo (a body and a profile for each of up to 200 parts).
+MAX_INSTANCES = 400
 
 
 class MaskError(BadInputError):
@@ -89,49 +93,94 @@ class MaskSet:
         return [i for i in self.instances if not i.cls.is_body]
 
 
-def load_photo(path: Path) -> np.ndarray:
-    """Read a photo as (H, W, 3) uint8 sRGB: EXIF orientation applied, any mode converted,
-    decompression bombs refused before decoding."""
+#: The formats read, by Pillow's names (JPEG includes the multi-picture MPO files of some cameras).
+#: Anything else is refused unread: EPS, for one, would run Ghostscript.
+IMAGE_FORMATS = ("JPEG", "PNG", "WEBP", "TIFF", "BMP")
+#: What Pillow's decoders raise on a damaged file (besides OSError), turned into BadInputError.
+_DECODE_ERRORS = (OSError, ValueError, SyntaxError, EOFError, IndexError, TypeError, KeyError, ZeroDivisionError, struct.error, MemoryError)
+
+
+def _decode(path: Path, error: type[BadInputError], *, orient: bool):
+    """Open and decode one image file as a loaded Pillow image.
+
+    The format is checked and the size read from the header first, so a decompression
+    bomb or an unsupported format is refused before any pixel is decoded. ``orient``
+    applies the EXIF orientation. Every failure is an ``error`` naming the file.
+    """
     from PIL import Image, ImageOps, UnidentifiedImageError
 
     path = Path(path)
     if not path.is_file():
-        raise BadInputError(str(path), "no such file")
-    try:
-        with Image.open(path) as im:
+        raise error(str(path), "no such file")
+    with catch_warnings():
+        # Pillow warns above its own (higher) limit; the check below says it in one line.
+        simplefilter("ignore", Image.DecompressionBombWarning)
+        try:
+            im = Image.open(path, formats=IMAGE_FORMATS)
+        except Image.DecompressionBombError as err:
+            raise error(str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)") from err
+        except UnidentifiedImageError as err:
+            raise error(str(path), "not a readable image (JPEG, PNG, WebP, TIFF or BMP)") from err
+        except _DECODE_ERRORS as err:
+            raise error(str(path), f"cannot read ({type(err).__name__}: {err})") from err
+        with im:
             if im.width * im.height > MAX_PIXELS:
-                raise BadInputError(str(path), f"{im.width}x{im.height} is over the {MAX_PIXELS // 1_000_000} MP limit")
-            im = ImageOps.exif_transpose(im)
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                arr = np.asarray(im, dtype=np.float64)
-                arr = np.uint8(np.clip(arr / max(arr.max(), 1) * 255, 0, 255))
-                im = Image.fromarray(arr)
-            rgb = np.asarray(im.convert("RGB"))
-    except (UnidentifiedImageError, OSError) as err:
-        raise BadInputError(str(path), "not a readable image") from err
-    except Image.DecompressionBombError as err:
-        raise BadInputError(str(path), "refused: the image is too large (decompression bomb guard)") from err
+                raise error(str(path), f"{im.width}x{im.height} is over the {MAX_PIXELS // 1_000_000} MP limit")
+            try:
+                im.load()
+                return ImageOps.exif_transpose(im) if orient else im.copy()
+            except Image.DecompressionBombError as err:
+                raise error(str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)") from err
+            except _DECODE_ERRORS as err:
+                raise error(str(path), f"damaged or truncated image ({type(err).__name__})") from err
+
+
+def _to_8bit(im):
+    """16-bit and float gray images to 8-bit "L" (full range scaled, not stretched)."""
+    from PIL import Image
+
+    if im.mode.startswith("I;16") or im.mode == "I":
+        arr = np.asarray(im, dtype=np.float64) / 257.0
+    elif im.mode == "F":
+        arr = np.nan_to_num(np.asarray(im, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        arr = arr * 255.0 if arr.max(initial=0.0) <= 1.0 else arr
+    else:
+        return im
+    return Image.fromarray(np.uint8(np.clip(np.rint(arr), 0, 255)))
+
+
+def load_photo(path: Path) -> np.ndarray:
+    """Read a photo as (H, W, 3) uint8 sRGB.
+
+    JPEG, PNG, WebP, TIFF and BMP are read; any other format is refused. The EXIF
+    orientation is applied; 16-bit and float images are scaled to 8 bits over their
+    full range; palette, gray, CMYK and other modes are converted; transparent pixels
+    are composited over white. Images over :data:`MAX_PIXELS` are refused from their
+    header, before decoding (decompression bombs).
+    """
+    from PIL import Image
+
+    path = Path(path)
+    im = _to_8bit(_decode(path, BadInputError, orient=True))
+    if im.mode == "P" and "transparency" in im.info or im.mode in ("RGBA", "LA", "PA", "RGBa", "La"):
+        rgba = im.convert("RGBA")
+        white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+        im = Image.alpha_composite(white, rgba)
+    rgb = np.asarray(im.convert("RGB"))
     if min(rgb.shape[:2]) < 16:
         raise BadInputError(str(path), f"{rgb.shape[1]}x{rgb.shape[0]} is too small (at least 16 px a side)")
     return rgb
 
 
 def _read_png_mask(path: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as im:
-            if im.width * im.height > MAX_PIXELS:
-                raise MaskError(str(path), "image too large")
-            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
-                rgba = np.asarray(im.convert("LA"))
-                return (rgba[..., 0] >= 128) & (rgba[..., 1] >= 128)
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                arr = np.asarray(im, dtype=np.float64)
-                return arr >= 128 * (257 if arr.max() > 255 else 1)
-            return np.asarray(im.convert("L")) >= 128
-    except (UnidentifiedImageError, OSError) as err:
-        raise MaskError(str(path), "not a readable PNG") from err
+    im = _decode(path, MaskError, orient=False)
+    if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+        rgba = np.asarray(im.convert("LA"))
+        return (rgba[..., 0] >= 128) & (rgba[..., 1] >= 128)
+    if im.mode.startswith("I;16") or im.mode == "I":
+        arr = np.asarray(im, dtype=np.float64)
+        return arr >= 128 * (257 if arr.max() > 255 else 1)
+    return np.asarray(_to_8bit(im).convert("L")) >= 128
 
 
 def _clean(mask: np.ndarray, source: str, warnings: list[str]) -> np.ndarray:
@@ -161,7 +210,12 @@ def read_masks(source: Path, *, shape: tuple[int, int] | None = None) -> MaskSet
         raise MaskError(str(source), "no such folder of masks (or COCO .json file)")
     warnings: list[str] = []
     instances = []
-    files = sorted(p for p in source.iterdir() if not p.name.startswith("."))
+    try:
+        files = sorted(p for p in source.iterdir() if not p.name.startswith("."))
+    except OSError as err:
+        raise MaskError(str(source), f"cannot list the folder ({err.strerror})") from err
+    if len(files) > MAX_INSTANCES:
+        raise MaskError(str(source), f"holds {len(files)} files; at most {MAX_INSTANCES} masks are read for one photo")
     for p in files:
         m = _NAME.match(p.name)
         if not m:
@@ -191,55 +245,101 @@ def _finish(instances: list[Instance], warnings: list[str], source: Path) -> Mas
     return MaskSet(w, h, tuple(instances), tuple(warnings))
 
 
-def _read_coco(path: Path, shape: tuple[int, int] | None) -> MaskSet:
+def _coco_size(value: object, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) or not 16 <= value <= MAX_PIXELS // 16:
+        raise MaskError(where, f"must be a whole number of pixels, 16..{MAX_PIXELS // 16} (got {value!r:.40})")
+    return int(value)
+
+
+def _coco_polygon_mask(seg: list, shape: tuple[int, int], where: str) -> np.ndarray:
     from PIL import Image, ImageDraw
 
-    try:
-        doc = json.loads(path.read_text())
-        cats = {c["id"]: c["name"] for c in doc["categories"]}
-        anns = doc["annotations"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise MaskError(str(path), "not a COCO instance-segmentation JSON (needs categories and annotations)") from err
-    images = doc.get("images") or []
-    if shape is None:
-        if not images:
-            raise MaskError(str(path), "has no images entry to take the size from")
-        shape = (int(images[0]["height"]), int(images[0]["width"]))
-    elif images and (int(images[0]["height"]), int(images[0]["width"])) != tuple(shape):
-        raise MaskError(str(path), f"is for a {images[0]['width']}x{images[0]['height']} image but the photo is {shape[1]}x{shape[0]}")
     h, w = shape
+    canvas = Image.new("L", (w, h), 0)
+    draw = ImageDraw.Draw(canvas)
+    for poly in seg:
+        if not isinstance(poly, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in poly):
+            raise MaskError(where, "a polygon must be a list of numbers x0, y0, x1, y1, ...")
+        xy = np.asarray(poly, dtype=np.float64)
+        if not np.isfinite(xy).all() or np.abs(xy).max(initial=0.0) > 1e6:
+            raise MaskError(where, "polygon coordinates must be finite and within the image's reach")
+        if len(poly) >= 6:
+            draw.polygon([(float(poly[i]), float(poly[i + 1])) for i in range(0, len(poly) - 1, 2)], fill=255)
+    return np.asarray(canvas) >= 128
+
+
+def _coco_rle_mask(counts: list, shape: tuple[int, int], where: str) -> np.ndarray:
+    h, w = shape
+    if not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in counts):
+        raise MaskError(where, "RLE counts must be whole numbers >= 0")
+    if sum(counts) != h * w:
+        raise MaskError(where, f"RLE counts add up to {sum(counts)} pixels, not the image's {w}x{h} = {h * w}")
+    flat = np.zeros(h * w, dtype=bool)
+    pos, val = 0, False
+    for run in counts:
+        flat[pos : pos + run] = val
+        pos += run
+        val = not val
+    return flat.reshape(w, h).T  # COCO RLE is column-major
+
+
+def _read_coco(path: Path, shape: tuple[int, int] | None) -> MaskSet:
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError) as err:
+        raise MaskError(str(path), "not a COCO instance-segmentation JSON (cannot be read as JSON)") from err
+    shape_text = "needs categories and annotations lists"
+    if not isinstance(doc, dict) or not isinstance(doc.get("categories"), list) or not isinstance(doc.get("annotations"), list):
+        raise MaskError(str(path), f"not a COCO instance-segmentation JSON ({shape_text})")
+    cats: dict[object, object] = {}
+    for c in doc["categories"]:
+        if not isinstance(c, dict) or not isinstance(c.get("id"), (int, str)) or "name" not in c:
+            raise MaskError(f"{path}: categories", "each category needs an id and a name")
+        cats[c["id"]] = c["name"]
+    anns = doc["annotations"]
+    if len(anns) > MAX_INSTANCES:
+        raise MaskError(str(path), f"has {len(anns)} annotations; at most {MAX_INSTANCES} masks are read for one photo")
+    images = doc.get("images") or []
+    if not isinstance(images, list) or images and not isinstance(images[0], dict):
+        raise MaskError(f"{path}: images", "must be a list of objects with width and height")
+    size = None
+    if images:
+        size = (_coco_size(images[0].get("height"), f"{path}: images[0].height"), _coco_size(images[0].get("width"), f"{path}: images[0].width"))
+    if shape is None:
+        if size is None:
+            raise MaskError(str(path), "has no images entry to take the size from")
+        shape = size
+    elif size is not None and size != tuple(shape):
+        raise MaskError(str(path), f"is for a {size[1]}x{size[0]} image but the photo is {shape[1]}x{shape[0]}")
+    h, w = shape
+    if h * w > MAX_PIXELS:
+        raise MaskError(str(path), f"{w}x{h} is over the {MAX_PIXELS // 1_000_000} MP limit")
     warnings: list[str] = []
     instances = []
     counters: dict[MaskClass, int] = {}
     for n, ann in enumerate(anns):
-        name = cats.get(ann.get("category_id"))
+        where = f"{path}: annotation {n}"
+        if not isinstance(ann, dict):
+            raise MaskError(where, "must be an object")
+        cat = ann.get("category_id")
+        name = cats.get(cat) if isinstance(cat, (int, str)) else None
         try:
             cls = MaskClass(name)
         except ValueError as err:
-            raise MaskError(f"{path}: annotation {n}", f"category '{name}' is not one of {', '.join(c.value for c in MaskClass)}") from err
+            raise MaskError(where, f"category {name!r:.40} is not one of {', '.join(c.value for c in MaskClass)}") from err
         seg = ann.get("segmentation")
-        canvas = Image.new("L", (w, h), 0)
         if isinstance(seg, list):
-            for poly in seg:
-                if len(poly) >= 6:
-                    ImageDraw.Draw(canvas).polygon([(float(poly[i]), float(poly[i + 1])) for i in range(0, len(poly) - 1, 2)], fill=255)
-            mask = np.asarray(canvas) >= 128
+            mask = _coco_polygon_mask(seg, (h, w), where)
         elif isinstance(seg, dict) and isinstance(seg.get("counts"), list):
-            flat = np.zeros(h * w, dtype=bool)
-            pos, val = 0, False
-            for run in seg["counts"]:
-                flat[pos : pos + int(run)] = val
-                pos += int(run)
-                val = not val
-            mask = flat.reshape(w, h).T  # COCO RLE is column-major
+            mask = _coco_rle_mask(seg["counts"], (h, w), where)
         else:
-            raise MaskError(f"{path}: annotation {n}", "segmentation must be polygons or uncompressed RLE")
+            raise MaskError(where, "segmentation must be polygons or uncompressed RLE")
         if not mask.any():
-            warnings.append(f"{path}: annotation {n} is empty, skipped")
+            warnings.append(f"{where} is empty, skipped")
             continue
         k = counters.get(cls, 0)
         counters[cls] = k + 1
-        instances.append(Instance(cls, k, _clean(mask, f"{path}: annotation {n}", warnings), f"{path}#{n}"))
+        instances.append(Instance(cls, k, _clean(mask, where, warnings), f"{path}#{n}"))
     return _finish(instances, warnings, path)
 
 
