@@ -157,17 +157,26 @@ class SegmentationData:
         image, body, prof = np.asarray(c["image"][i]), np.asarray(c["body"][i]), np.asarray(c["profile"][i])
         size = image.shape[0]
         if self.augment:
-            # Objects a little smaller and larger than the renderer made them.
-            n = max(self.crop, int(round(size * rng.uniform(0.7, 1.3))))
-            image = cv2.resize(image, (n, n), interpolation=cv2.INTER_AREA if n < size else cv2.INTER_LINEAR)
-            body = cv2.resize(body, (n, n), interpolation=cv2.INTER_NEAREST)
-            prof = cv2.resize(prof, (n, n), interpolation=cv2.INTER_NEAREST)
-            y0, x0 = rng.integers(0, n - self.crop + 1, 2)
-            sl = (slice(y0, y0 + self.crop), slice(x0, x0 + self.crop))
-            image, body, prof = image[sl], body[sl], prof[sl]
-            if rng.random() < 0.5:
-                image, body, prof = image[:, ::-1], body[:, ::-1], prof[:, ::-1]
-            x = _jitter(np.ascontiguousarray(image), rng)
+            # Objects as the renderer framed them and up to twice larger (real photos are
+            # framed tighter); mostly windows around the object, so that most pixels of a
+            # batch teach parts rather than background. One affine warp per array cuts
+            # and scales at once (resizing whole images first cost more than the step).
+            scale = rng.uniform(0.75, 2.0)
+            win = self.crop / scale
+            ys, xs = np.nonzero(body)
+            if len(xs) and rng.random() < 0.8:
+                cy = (ys.min() + ys.max()) / 2 + rng.normal(0, 0.15) * win
+                cx = (xs.min() + xs.max()) / 2 + rng.normal(0, 0.15) * win
+            else:
+                cy, cx = rng.uniform(win / 2, max(win / 2, size - win / 2), 2)
+            flip = rng.random() < 0.5
+            sx = -scale if flip else scale
+            m = np.array([[sx, 0, self.crop / 2 - sx * cx], [0, scale, self.crop / 2 - scale * cy]], np.float32)
+            shape = (self.crop, self.crop)
+            image = cv2.warpAffine(image, m, shape, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            body = cv2.warpAffine(body, m, shape, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            prof = cv2.warpAffine(prof, m, shape, flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+            x = _jitter(image, rng)
         else:
             x = image.astype(np.float32) / 255.0
         out = {"image": np.ascontiguousarray(x.transpose(2, 0, 1), dtype=np.float32)}

@@ -2,7 +2,7 @@
 
 The paper's GeoNet is Mask R-CNN (two ResNet-101 stacks) followed by a refinement network.
 Here the first stage is sized for a 2-core CPU: a residual encoder (strides 2..32) and a
-U-Net decoder back to stride 2, with four heads read at stride 2 and upsampled:
+U-Net decoder back to stride 2 or 4, with four heads read there and upsampled:
 
 - ``body``    (3): background / cylinder body / cuboid body. Body masks never overlap
   (a pixel belongs to the part its ray meets first), so one softmax covers them.
@@ -46,14 +46,18 @@ class GeoNetConfig:
     widths: tuple[int, ...] = (24, 32, 48, 64, 96)
     #: Residual blocks per stage after its strided convolution.
     blocks: tuple[int, ...] = (1, 1, 2, 2, 1)
-    #: Channels of the decoder at stride 2, where the heads are read.
+    #: Channels of the decoder's last level, where the heads are read.
     decoder: int = 32
+    #: Stride of that level: 2, or 4 (cheaper by half; the refinement restores the detail).
+    head_stride: int = 2
     #: Gaussian sigma (input pixels) of the centre heat map targets.
     center_sigma: float = 5.0
 
     def __post_init__(self) -> None:
         if self.input_size % 32:
             raise ValueError(f"input_size must be a multiple of 32 (got {self.input_size})")
+        if self.head_stride not in (2, 4):
+            raise ValueError(f"head_stride must be 2 or 4 (got {self.head_stride})")
         if len(self.widths) != 5 or len(self.blocks) != 5:
             raise ValueError("widths and blocks need one entry per stride 2, 4, 8, 16, 32")
 
@@ -117,7 +121,8 @@ class GeoNet(nn.Module):
         # Decoder: upsample, concatenate the skip, convolve; stride 32 -> 2.
         self.up = nn.ModuleList()
         dec = w[-1]
-        for skip in reversed(w[:-1]):
+        skips = w[:-1] if cfg.head_stride == 2 else w[1:-1]
+        for skip in reversed(skips):
             out = max(cfg.decoder, skip)
             self.up.append(_cbr(dec + skip, out))
             dec = out
@@ -144,9 +149,11 @@ class GeoNet(nn.Module):
             x = stage(x)
             skips.append(x)
         x = self.context(skips.pop())
+        if self.cfg.head_stride == 4:
+            skips = skips[1:]
         for up, skip in zip(self.up, reversed(skips), strict=True):
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             x = up(torch.cat([x, skip], 1))
         x = self.head(x)
-        x = F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+        x = F.interpolate(x, scale_factor=self.cfg.head_stride, mode="bilinear", align_corners=False)
         return dict(zip(HEADS, torch.split(x, list(HEADS.values()), 1), strict=True))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.staging import check_output_dir, staged_dir
 
 from .masks import MaskError, MaskSet, load_photo, read_masks, write_masks
@@ -116,7 +117,10 @@ def run_photo(
     check_output_dir(out)
     image = load_photo(photo)
     t1 = time.perf_counter()
-    seg = segmenter(refine)(image)
+    try:
+        seg = segmenter(refine)(image)
+    except NothingFoundError as err:
+        raise NothingFoundError(str(photo), err.what) from None
     seconds = {"read": t1 - t0, **seg.seconds}
     result = _model_and_write(image, seg.masks, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=seg.scores, seconds=seconds)
     return replace(result, warnings=(*seg.masks.warnings, *result.warnings))

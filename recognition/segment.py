@@ -28,6 +28,11 @@ __all__ = ["Segmentation", "Segmenter", "MAX_MASK_SIDE"]
 MAX_MASK_SIDE = 512
 #: Instances less confident than this are dropped.
 MIN_SCORE = 0.25
+#: Pass 2 runs when the object's box (grown by ZOOM_MARGIN on each side) is below this
+#: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it.
+ZOOM_BELOW = 0.7
+ZOOM_MARGIN = 0.15
+MIN_ZOOM_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,27 @@ class Segmenter:
             out = self.net(x)
         return {k: v[..., :h, :w] for k, v in out.items()}, scale
 
+    def _zoom_box(self, out: dict, shape: tuple[int, int]) -> tuple[int, int, int] | None:
+        """Square box (x0, y0, side) in photo pixels around what pass 1 found, when the
+        object is small enough in the frame that a second look at it gains resolution."""
+        import torch
+
+        fg = (torch.softmax(out["body"][0], 0)[1:].sum(0) >= 0.5).numpy()
+        ys, xs = np.nonzero(fg)
+        if len(xs) < 8:
+            return None
+        nh, nw = fg.shape
+        h, w = shape
+        sy, sx = h / nh, w / nw
+        x0, x1 = xs.min() * sx, (xs.max() + 1) * sx
+        y0, y1 = ys.min() * sy, (ys.max() + 1) * sy
+        side = max(x1 - x0, y1 - y0) * (1 + 2 * ZOOM_MARGIN)
+        if side >= ZOOM_BELOW * max(h, w):
+            return None
+        side = max(side, MIN_ZOOM_SHARE * max(h, w))
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        return int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side))
+
     def __call__(self, image: np.ndarray) -> Segmentation:
         import cv2
 
@@ -101,22 +127,40 @@ class Segmenter:
         from .train_geonet import heads_to_instances
 
         t0 = time.perf_counter()
+        h, w = image.shape[:2]
         out, _ = self.heads(image)
+        # Pass 2: a small object is looked at again, cropped and enlarged to the
+        # network's full input (what a detector's second stage does with its boxes).
+        box = self._zoom_box(out, (h, w))
+        if box is not None:
+            x0, y0, side = box
+            m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
+            crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
+            out, _ = self.heads(crop)
         found = heads_to_instances(out)
         t1 = time.perf_counter()
-        work, _ = _resize_to(image, min(MAX_MASK_SIDE, max(image.shape[:2])))
+        work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
         wh, ww = work.shape[:2]
         maps = image_maps(work) if self.refiner is not None else None
+        if box is not None:
+            # From the crop's network grid to the working image.
+            gh, gw = found[0][3].shape if found else (1, 1)
+            # (pixel centres: x_work + 0.5 = ws * (x0 + (u + 0.5) * side / gw))
+            sx, sy = side * ws / gw, side * ws / gh
+            to_work = np.array([[sx, 0, x0 * ws + 0.5 * sx - 0.5], [0, sy, y0 * ws + 0.5 * sy - 0.5]], np.float32)
         probs = []
         for cls, _mask, score, prob in found:
             if score < MIN_SCORE:
                 continue
-            p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)
+            if box is None:
+                p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)
+            else:
+                p = cv2.warpAffine(prob, to_work, (ww, wh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
             if self.refiner is not None:
                 p = refine_mask(self.refiner, p, maps)
             probs.append((cls, score, p))
         t2 = time.perf_counter()
-        masks, scores = _finish(probs, (wh, ww), image.shape[:2])
+        masks, scores = _finish(probs, (wh, ww), (h, w))
         t3 = time.perf_counter()
         if not any(i.cls.is_body for i in masks.instances):
             raise NothingFoundError("photo", "no part found")

@@ -105,10 +105,14 @@ class _Log:
 
 
 def _git_commit() -> str:
+    """HEAD, with ``+dirty`` when the code being trained differs from it."""
+    here = Path(__file__).parent
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "."], capture_output=True, text=True, check=True, cwd=here).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("+dirty" if dirty else "")
 
 
 def _schedule(step: int, cfg: TrainConfig) -> float:
@@ -139,7 +143,7 @@ def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     log = _Log(out / "log.jsonl", progress)
     job = Job(cfg)
-    provenance = {"command": command, "config": asdict(cfg), "commit": _git_commit(), "torch": torch.__version__}
+    provenance = {"command": command, "config": asdict(cfg), "commit": _git_commit(), "torch": str(torch.__version__)}
 
     from tqdm import tqdm
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from autosweep_cad.errors import WeightsError
 from autosweep_cad.staging import write_bytes_atomic
 
-__all__ = ["WEIGHTS_DIR", "save_checkpoint", "load_checkpoint", "shipped", "sha256"]
+__all__ = ["WEIGHTS_DIR", "save_checkpoint", "load_checkpoint", "shipped", "sha256", "publish"]
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 
@@ -73,3 +73,62 @@ def load_checkpoint(path: Path, fmt: str) -> dict:
         if not isinstance(data.get(key), dict):
             raise WeightsError(str(path), f"weights file lacks its '{key}'")
     return data
+
+
+def publish(checkpoint: Path, name: str, fmt: str) -> str:
+    """Copy a trained checkpoint of this machine into the shipped weights, as plain data,
+    and record its SHA-256.
+
+    ``python -c "from recognition.weights import publish; print(publish('runs/geonet/geonet.pt', 'geonet.pt', 'autosweep.geonet/1'))"``
+    """
+    import torch
+    from torch.torch_version import TorchVersion
+
+    # Early runs stored torch's version object, not its string; a local run is trusted
+    # to hold that one class, and the published file holds plain data only.
+    with torch.serialization.safe_globals([TorchVersion]):
+        data = torch.load(Path(checkpoint), map_location="cpu", weights_only=True)
+    if data.get("format") != fmt:
+        raise WeightsError(str(checkpoint), f"expected weights of format '{fmt}', got '{data.get('format')}'")
+    data["provenance"]["torch"] = str(data["provenance"].get("torch", ""))
+    buf = io.BytesIO()
+    torch.save(data, buf)
+    blob = buf.getvalue()
+    if len(blob) > 20 * 2**20:
+        raise WeightsError(str(checkpoint), f"{len(blob) / 2**20:.1f} MB is over the 20 MB the repository allows")
+    write_bytes_atomic(WEIGHTS_DIR / name, blob)
+    load_checkpoint(WEIGHTS_DIR / name, fmt)
+    sums = _expected_sums()
+    sums[name] = hashlib.sha256(blob).hexdigest()
+    from autosweep_cad.staging import write_text_atomic
+
+    write_text_atomic(WEIGHTS_DIR / "SHA256SUMS", "".join(f"{d}  {n}\n" for n, d in sorted(sums.items())))
+    write_text_atomic(WEIGHTS_DIR / "README.md", provenance_table())
+    return f"{name}: {data['provenance'].get('steps')} steps, sha256 {sums[name]}"
+
+
+def provenance_table() -> str:
+    """Markdown: every shipped checkpoint with its checksum and what made it."""
+    import torch
+
+    lines = [
+        "# Shipped weights",
+        "",
+        "Written by `recognition.weights.publish` from the checkpoints of `autosweep train`;",
+        "each file is checked against `SHA256SUMS` when loaded, and read as tensors only.",
+        "",
+        "| file | MB | steps | training time | made by | commit | validation (held-out seed) | sha256 |",
+        "|---|---:|---:|---:|---|---|---|---|",
+    ]
+    sums = _expected_sums()
+    for name in sorted(sums):
+        path = WEIGHTS_DIR / name
+        prov = torch.load(path, map_location="cpu", weights_only=True)["provenance"]
+        metrics = ", ".join(f"{k} {v:.3f}" for k, v in prov.get("metrics", {}).items() if k.endswith("mean") or k in ("accuracy", "curved_recall", "iou_coarse", "iou_refined"))
+        cfg = prov.get("config", {})
+        lines.append(
+            f"| `{name}` | {path.stat().st_size / 2**20:.2f} | {prov.get('steps')} | {prov.get('train_seconds', 0) / 60:.0f} min | "
+            f"`{prov.get('command')}` (data: `{cfg.get('train_set')}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
+        )
+    lines += ["", "The data: `autosweep synth 5000 -o data/train --seed 1000` and `autosweep synth 300 -o data/val --seed 2000`.", ""]
+    return "\n".join(lines)
