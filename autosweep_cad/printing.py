@@ -13,9 +13,10 @@
    cap: cups, mugs, vases and lamp shades are open at the top.
 2. **Fuses** the parts and cuts the cavities out: one solid.
 3. **Places it on the bed**: its lowest point at z = 0 and its footprint centred on
-   x = y = 0, upright as the graph stands (Z up). With ``base="auto"``, when less than
-   :data:`MIN_CONTACT_MM2` touches the bed (a bar lying on an edge), the bottom is cut
-   flat at the lowest height that gives that contact.
+   x = y = 0, upright as the graph stands (Z up). With ``base="auto"``, when the flat
+   faces on the bed add up to less than :data:`MIN_CONTACT_MM2` (a cylinder lying on its
+   side touches along a line), the bottom is cut flat at the lowest height, in steps of
+   :data:`BASE_STEP_MM`, whose section has that area.
 4. **Checks thickness**: every part's thinnest cross-section (and, when hollow, the
    wall) against ``min_wall_mm``, reported with the part, where along it and the point.
 
@@ -43,10 +44,10 @@ if TYPE_CHECKING:
 __all__ = ["Base", "PrintOptions", "PrintReport", "make_print", "prepare_print", "PRINT_FILES"]
 
 PRINT_FILES = ("print.stl", "print.3mf", "print.json")
-#: Bed contact below which ``base="auto"`` cuts the bottom flat, mm^2.
+#: Flat area on the bed below which ``base="auto"`` cuts the bottom flat, mm^2.
 MIN_CONTACT_MM2 = 20.0
-#: The thickness of the slab whose volume measures the contact: one first layer, mm.
-FIRST_LAYER_MM = 0.2
+#: ``base="auto"`` raises the cut in steps of one first layer, mm.
+BASE_STEP_MM = 0.2
 #: ``base="auto"`` cuts at most this fraction of the height.
 MAX_BASE_CUT_REL = 0.1
 #: A part is hollowed when its smallest half-size is at least this many walls (a mug's
@@ -243,16 +244,26 @@ def _overlaps(a: Solid, b: Solid) -> bool:
     return all(tuple(ba.min)[i] <= tuple(bb.max)[i] and tuple(bb.min)[i] <= tuple(ba.max)[i] for i in range(3))
 
 
-def _contact(shape, z: float) -> float:
-    """Area of the shape's section just above height ``z`` (a first layer's volume / height)."""
-    from build123d import Box, Location
+def _bed_contact(shape) -> float:
+    """Area of the flat faces the shape stands on (planar, facing down, at z = 0)."""
+    box = shape.bounding_box(optimal=False)
+    bottom, size = 0.0, max(box.size.X, box.size.Y, box.size.Z)
+    area = 0.0
+    for face in shape.faces():
+        if face.geom_type.name != "PLANE":
+            continue
+        normal = face.normal_at(face.center())
+        if normal.Z < -0.999999 and abs(face.center().Z - bottom) <= 1e-6 * max(size, 1.0):
+            area += face.area
+    return float(area)
 
-    bb = shape.bounding_box(optimal=False)
-    slab = Box(bb.size.X + 2, bb.size.Y + 2, FIRST_LAYER_MM).locate(
-        Location((bb.center().X, bb.center().Y, z + FIRST_LAYER_MM / 2))
-    )
-    piece = shape.intersect(slab)
-    return 0.0 if piece is None else float(abs(piece.volume)) / FIRST_LAYER_MM
+
+def _section_area(shape, z: float) -> float:
+    """Area of the shape's section by the horizontal plane at height ``z``."""
+    from build123d import Plane
+
+    section = shape.intersect(Plane.XY.offset(z))
+    return 0.0 if section is None else float(sum(f.area for f in section.faces()))
 
 
 def make_print(graph: PartGraph, options: PrintOptions = PrintOptions()):
@@ -290,12 +301,12 @@ def make_print(graph: PartGraph, options: PrintOptions = PrintOptions()):
     bb = fused.bounding_box()
     shift = Pos(-bb.center().X, -bb.center().Y, -bb.min.Z)
     fused = fused.moved(shift)
-    report.contact_mm2 = _contact(fused, 0.0)
+    report.contact_mm2 = _bed_contact(fused)
     if options.base is Base.AUTO and report.contact_mm2 < MIN_CONTACT_MM2:
         height = fused.bounding_box(optimal=False).size.Z
         cut = 0.0
-        for h in np.arange(FIRST_LAYER_MM, MAX_BASE_CUT_REL * height, FIRST_LAYER_MM):
-            if _contact(fused, float(h)) >= MIN_CONTACT_MM2:
+        for h in np.arange(BASE_STEP_MM, MAX_BASE_CUT_REL * height, BASE_STEP_MM):
+            if _section_area(fused, float(h)) >= MIN_CONTACT_MM2:
                 cut = float(h)
                 break
         if cut > 0:
@@ -304,7 +315,7 @@ def make_print(graph: PartGraph, options: PrintOptions = PrintOptions()):
             fused = fused.cut(below).moved(Pos(0, 0, -cut))
             shift = Pos(0, 0, -cut) * shift
             report.base_cut_mm = cut
-            report.contact_mm2 = _contact(fused, 0.0)
+            report.contact_mm2 = _bed_contact(fused)
     pieces = {}
     for n in names:
         piece = solids[n].moved(shift).intersect(fused)
