@@ -65,7 +65,10 @@ def staged_dir(out: Path) -> Iterator[Path]:
     """Yield a temporary folder; on success its files replace those in ``out``."""
     out = check_output_dir(Path(out)).absolute()
     base = _existing_ancestor(out.parent)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.autosweep-", dir=base))
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.autosweep-", dir=base))
+    except OSError as err:
+        raise BadInputError(str(out), f"cannot write into {base} ({err.strerror or err})") from err
     try:
         yield stage
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ Outputs
     ``OUT/batch.jsonl`` gets one JSON line per photo as it finishes: ``input``,
     ``status`` (``ok``, ``no_part``, ``error``), ``message`` (one line), ``seconds``,
     ``parts``, and ``out``, ``masks``, ``attempts``, ``rss_mb`` (the worker's peak
-    resident memory after the photo).
+    resident memory after the photo) and ``worker`` (its process id).
 
 Failures
     A bad photo is reported and the others go on. A worker that dies is replaced (Dask's
@@ -296,6 +296,7 @@ def process_photo(job: Job, out: str, options: RunOptions, attempt: int = 1) -> 
         record.update(status=Status.ERROR.value, message=f"internal error: {type(err).__name__}: {err}".splitlines()[0], parts=0)
     record["seconds"] = round(time.perf_counter() - t0, 3)
     record["rss_mb"] = _peak_rss_mb()
+    record["worker"] = os.getpid()
     if record["status"] == Status.OK.value:
         write_text_atomic(folder / DONE, json.dumps(record) + "\n")
     else:
@@ -352,7 +353,8 @@ def _client(workers: int, scheduler: str | None, debug: bool) -> Iterator[Any]:
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",  # no fixed port to collide on, and no dashboard
+            scheduler_kwargs={"dashboard": False},
             silence_logs=logging.DEBUG if debug else logging.ERROR,
         ) as cluster, Client(cluster) as client:
             yield client

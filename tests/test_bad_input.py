@@ -160,6 +160,7 @@ CASES = {
     "build: missing file": (["build", "{t}/nope.json", "-o", "{t}/o"], 2, "nope.json: no such file"),
     "build: a folder": (["build", "{t}", "-o", "{t}/o"], 2, "is a directory, not a part graph file"),
     "build: output inside a file": (["build", MUG, "-o", "{t}/photo.png/o"], 2, "is a file, so no folder can be made here"),
+    "build: output where no folder can be made": (["build", MUG, "-o", "/proc/autosweep-out"], 2, "cannot write into /proc"),
     "run: missing photo": (["run", "{t}/nope.jpg", "--masks", "{t}/masks", "-o", "{t}/o"], 2, "no such file"),
     "run: no masks": (["run", "{t}/photo.png", "--masks", "{t}/nope", "-o", "{t}/o"], 2, "no such folder of masks"),
     "run: nothing found": (["run", "{t}/photo.png", "--masks", "{t}/masks", "-o", "{t}/o", "--fov", "40"], 3, "no part could be modeled"),

@@ -137,9 +137,9 @@ def test_local_cluster_batch_reports_every_photo_and_resumes(tmp_path, scenes, c
         assert json.loads((out / r["out"] / DONE).read_text()) == r, "the marker is the report line"
     assert recs[str(bad)]["status"] == "error" and "not a readable image" in recs[str(bad)]["message"]
     if not hasattr(run_mod, "run_photo"):
-        assert recs[str(bare)] | {"seconds": 0, "rss_mb": 0} == {
+        assert recs[str(bare)] | {"seconds": 0, "rss_mb": 0, "worker": 0} == {
             "input": str(bare), "masks": None, "out": None, "attempts": 1, "status": "error",
-            "message": NO_RECOGNITION, "parts": 0, "seconds": 0, "rss_mb": 0}
+            "message": NO_RECOGNITION, "parts": 0, "seconds": 0, "rss_mb": 0, "worker": 0}
     assert f"failed: {bad}: error: " in err and "Traceback" not in err
     assert _folders(out) == ["scene_000000", "scene_000001", "scene_000002"], "failed photos leave no folder"
 
