@@ -66,7 +66,7 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
     model = build_model(result.graph)
     t3 = time.perf_counter()
     with staged_dir(out) as stage:
-        write_into(model, stage)
+        write_into(model, stage, photo=image)  # model.glb textured from the photo
         Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png")
         write_masks(mask_set, stage / "masks")
         if scores is not None:
