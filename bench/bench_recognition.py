@@ -36,11 +36,11 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
 sys.path.insert(0, str(ROOT))
 
-from recognition.masks import MaskClass, load_photo, read_masks  # noqa: E402
-from recognition.metrics import MaskScores, mask_iou  # noqa: E402
-from recognition.segment import Segmenter  # noqa: E402
-from recognition.synth.engine import SynthConfig, generate  # noqa: E402
-from recognition.weights import WEIGHTS_DIR  # noqa: E402
+from recognition.masks import MaskClass, load_photo, read_masks
+from recognition.metrics import MaskScores, mask_iou
+from recognition.segment import Segmenter
+from recognition.synth.engine import SynthConfig, generate
+from recognition.weights import WEIGHTS_DIR
 
 
 def _union(masks, body: bool, shape) -> np.ndarray:

@@ -22,7 +22,7 @@ import numpy as np
 
 from .masks import MaskClass
 
-__all__ = ["CACHE_ARRAYS", "MAX_INSTANCES", "build_cache", "open_cache", "instance_targets", "SegmentationData"]
+__all__ = ["CACHE_ARRAYS", "MAX_INSTANCES", "SegmentationData", "build_cache", "instance_targets", "open_cache"]
 
 MAX_INSTANCES = 32
 CACHE_ARRAYS = ("image", "body", "profile", "classes", "curved")
@@ -115,6 +115,11 @@ def instance_targets(inst: np.ndarray, sigma: float) -> tuple[np.ndarray, np.nda
         x0, x1 = max(0, int(cx) - r), min(w, int(cx) + r + 2)
         g = np.exp(-((xs[y0:y1, x0:x1] - cx) ** 2 + (ys[y0:y1, x0:x1] - cy) ** 2) / (2 * sigma**2))
         heat[y0:y1, x0:x1] = np.maximum(heat[y0:y1, x0:x1], g)
+        # The focal loss's positive: exactly 1 at the pixel nearest the centre (the
+        # Gaussian alone peaks below 1 when the centre falls between pixels).
+        iy, ix = int(round(cy)), int(round(cx))
+        if 0 <= iy < h and 0 <= ix < w:
+            heat[iy, ix] = 1.0
     return heat, offset
 
 

@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["GeoNetConfig", "GeoNet", "OFFSET_SCALE", "HEADS"]
+__all__ = ["HEADS", "OFFSET_SCALE", "GeoNet", "GeoNetConfig"]
 
 #: Offsets are regressed in units of this many input pixels (keeps targets near 1).
 OFFSET_SCALE = 32.0

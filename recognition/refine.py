@@ -32,7 +32,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["RefineConfig", "RefineNet", "DeformConv2d", "image_maps", "crop_box", "refine_mask", "degrade", "RefineJob", "FORMAT"]
+from .train import Job
+
+__all__ = ["FORMAT", "DeformConv2d", "RefineConfig", "RefineJob", "RefineNet", "crop_box", "degrade", "image_maps", "refine_mask"]
 
 FORMAT = "autosweep.refine/1"
 INPUTS = ("prob", "edge", "contour")
@@ -230,8 +232,10 @@ class _RefineData:
         return torch.from_numpy(x), torch.from_numpy(y)
 
 
-class RefineJob:
+class RefineJob(Job):
     """Training job for :class:`RefineNet` (driven by :func:`recognition.train.train`)."""
+
+    FORMAT = FORMAT
 
     def __init__(self, cfg):
         from .dataset import build_cache
@@ -239,22 +243,10 @@ class RefineJob:
         self.cfg = cfg
         self.net_cfg = RefineConfig.from_dict(cfg.net)
         cache = Path(cfg.cache_dir)
-        self.train = _RefineData(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), self.net_cfg, cfg.seed)
+        self.data = _RefineData(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), self.net_cfg, cfg.seed)
         self.val = _RefineData(build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name), self.net_cfg, cfg.seed + 1)
         self.net = RefineNet(self.net_cfg)
         self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-
-    def batches(self):
-        from torch.utils.data import DataLoader
-
-        from .train_geonet import _one_thread
-
-        epoch = 0
-        while True:
-            self.train.epoch = epoch
-            gen = torch.Generator().manual_seed(self.cfg.seed * 1000 + epoch)
-            yield from DataLoader(self.train, batch_size=self.cfg.batch, shuffle=True, drop_last=True, num_workers=self.cfg.workers, generator=gen, worker_init_fn=_one_thread)
-            epoch += 1
 
     def step(self, batch) -> dict[str, float]:
         x, y = batch
@@ -286,8 +278,3 @@ class RefineJob:
                 u = ((got >= 0.5) | mask).sum()
                 acc.append(((got >= 0.5) & mask).sum() / u if u else 1.0)
         return {"iou_coarse": round(float(np.mean(coarse)), 4), "iou_refined": round(float(np.mean(refined)), 4)}
-
-    def save(self, path: Path, provenance: dict) -> None:
-        from .weights import save_checkpoint
-
-        save_checkpoint(path, FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)

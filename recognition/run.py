@@ -22,7 +22,7 @@ from autosweep_cad.staging import check_output_dir, staged_dir
 from .masks import MaskError, MaskSet, load_photo, read_masks, write_masks
 from .modeling import ModelingResult, model_from_masks
 
-__all__ = ["run_with_masks", "run_photo", "segmenter", "trajectory_classifier"]
+__all__ = ["run_photo", "run_with_masks", "segmenter", "trajectory_classifier"]
 
 
 @lru_cache(maxsize=2)
@@ -60,7 +60,6 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
 
     from .preview import overlay
 
-    t1 = time.perf_counter()
     result = model_from_masks(mask_set, focal_px=focal_px, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
     t2 = time.perf_counter()
     model = build_model(result.graph)

@@ -21,7 +21,7 @@ from autosweep_cad.errors import NothingFoundError
 
 from .masks import SPECK_FRACTION, Instance, MaskClass, MaskSet
 
-__all__ = ["Segmentation", "Segmenter", "MAX_MASK_SIDE"]
+__all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
 
 #: Masks are refined at most at this longer side and scaled up to the photo beyond it
 #: (stage 1 sees 256 px; the modeling stage works at 512 px).

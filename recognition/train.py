@@ -20,11 +20,11 @@ import json
 import math
 import subprocess
 import time
-import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from autosweep_cad.errors import BadInputError
 
@@ -59,6 +59,9 @@ class TrainConfig:
     workers: int = 1
     #: The network's own config (a dict of the network config's fields).
     net: dict = field(default_factory=dict)
+    #: A checkpoint to start from (training goes on from its weights with a fresh
+    #: schedule); its provenance is kept in the new one's.
+    init: str = ""
 
     def check(self) -> TrainConfig:
         if self.task not in TASKS:
@@ -69,6 +72,41 @@ class TrainConfig:
         if not (0 < self.lr < 1):
             raise BadInputError("lr", f"must be within (0, 1) (got {self.lr})")
         return self
+
+
+class Job:
+    """What every training job shares: batches drawn epoch after epoch, and its checkpoint.
+
+    A job sets ``cfg``, ``net``, ``net_cfg`` (with ``to_dict``), ``optimizer`` and
+    ``data`` (a torch ``Dataset`` with an ``epoch`` attribute its items are drawn with),
+    and implements ``step(batch)`` and ``evaluate()``.
+    """
+
+    FORMAT = ""
+
+    def batches(self):
+        import torch
+        from torch.utils.data import DataLoader
+
+        epoch = 0
+        while True:
+            self.data.epoch = epoch
+            # Shuffled from the seed and the epoch: the same run draws the same batches.
+            gen = torch.Generator().manual_seed(self.cfg.seed * 1000 + epoch)
+            yield from DataLoader(self.data, batch_size=self.cfg.batch, shuffle=True, drop_last=True, num_workers=self.cfg.workers, generator=gen, worker_init_fn=_one_thread)
+            epoch += 1
+
+    def save(self, path: Path, provenance: dict) -> None:
+        from .weights import save_checkpoint
+
+        save_checkpoint(path, self.FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)
+
+
+def _one_thread(_worker: int) -> None:
+    import torch
+
+    # Loader processes must not fight the training thread for the cores.
+    torch.set_num_threads(1)
 
 
 def load_config(path: Path | None, **overrides) -> TrainConfig:
@@ -144,6 +182,14 @@ def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict
     log = _Log(out / "log.jsonl", progress)
     job = Job(cfg)
     provenance = {"command": command, "config": asdict(cfg), "commit": _git_commit(), "torch": str(torch.__version__)}
+    if cfg.init:
+        from .weights import load_checkpoint
+
+        start = load_checkpoint(Path(cfg.init), job.FORMAT)
+        if start["config"] != job.net_cfg.to_dict():
+            raise BadInputError("init", f"{cfg.init} was trained with another network config")
+        job.net.load_state_dict(start["state_dict"])
+        provenance["init"] = start["provenance"]
 
     from tqdm import tqdm
 

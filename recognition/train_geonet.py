@@ -20,10 +20,9 @@ from .geonet import OFFSET_SCALE, GeoNet, GeoNetConfig
 from .instances import group_layer
 from .masks import MaskClass
 from .metrics import MaskScores
-from .train import TrainConfig
-from .weights import save_checkpoint
+from .train import Job, TrainConfig
 
-__all__ = ["GeoNetJob", "FORMAT", "heads_to_instances"]
+__all__ = ["FORMAT", "GeoNetJob", "heads_to_instances"]
 
 FORMAT = "autosweep.geonet/1"
 LAYERS = ("body", "profile")
@@ -77,7 +76,9 @@ def _true_instances(body: np.ndarray, prof: np.ndarray, classes: np.ndarray) -> 
     return out
 
 
-class GeoNetJob:
+class GeoNetJob(Job):
+    FORMAT = FORMAT
+
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
         self.net_cfg = GeoNetConfig.from_dict(cfg.net)
@@ -87,18 +88,6 @@ class GeoNetJob:
         self.net = GeoNet(self.net_cfg)
         self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.data = SegmentationData(self.train_cache, crop=cfg.crop, sigma=self.net_cfg.center_sigma, seed=cfg.seed)
-
-    def batches(self):
-        from torch.utils.data import DataLoader
-
-        epoch = 0
-        while True:
-            self.data.epoch = epoch
-            gen = torch.Generator().manual_seed(self.cfg.seed * 1000 + epoch)
-            loader = DataLoader(self.data, batch_size=self.cfg.batch, shuffle=True, drop_last=True, num_workers=self.cfg.workers, generator=gen, worker_init_fn=_one_thread, persistent_workers=False)
-            for batch in loader:
-                yield batch
-            epoch += 1
 
     def step(self, batch: dict) -> dict[str, float]:
         self.net.train()
@@ -125,10 +114,3 @@ class GeoNetJob:
                 scores.add(_true_instances(np.asarray(c["body"][j]), np.asarray(c["profile"][j]), np.asarray(c["classes"][j])), pred)
         s = scores.summary()
         return {k: round(float(v), 4) for k, v in s.items()}
-
-    def save(self, path: Path, provenance: dict) -> None:
-        save_checkpoint(path, FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)
-
-
-def _one_thread(_worker: int) -> None:
-    torch.set_num_threads(1)

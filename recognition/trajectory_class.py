@@ -16,7 +16,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-__all__ = ["LeNetConfig", "LeNet", "crop_body", "TrajectoryClassifier", "TrajectoryJob", "FORMAT"]
+from .train import Job
+
+__all__ = ["FORMAT", "LeNet", "LeNetConfig", "TrajectoryClassifier", "TrajectoryJob", "crop_body"]
 
 FORMAT = "autosweep.trajectory/1"
 SIZE = 56
@@ -124,8 +126,10 @@ class _Bodies:
         return torch.from_numpy(x), torch.tensor(float(self.cache["curved"][i][k]))
 
 
-class TrajectoryJob:
+class TrajectoryJob(Job):
     """Training job for the LeNet (driven by :func:`recognition.train.train`)."""
+
+    FORMAT = FORMAT
 
     def __init__(self, cfg):
         from .dataset import build_cache
@@ -133,25 +137,13 @@ class TrajectoryJob:
         self.cfg = cfg
         self.net_cfg = LeNetConfig.from_dict(cfg.net)
         cache = Path(cfg.cache_dir)
-        self.train = _Bodies(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), cfg.seed, True)
+        self.data = _Bodies(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), cfg.seed, True)
         self.val = _Bodies(build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name), cfg.seed, False)
         self.net = LeNet(self.net_cfg)
         self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-        labels = np.array([self.train.cache["curved"][i][k] for i, k in self.train.items], np.float32)
+        labels = np.array([self.data.cache["curved"][i][k] for i, k in self.data.items], np.float32)
         # Curved bodies are the minority; weigh them up to balance the loss.
         self.pos_weight = torch.tensor(float((1 - labels.mean()) / max(labels.mean(), 1e-3)))
-
-    def batches(self):
-        from torch.utils.data import DataLoader
-
-        from .train_geonet import _one_thread
-
-        epoch = 0
-        while True:
-            self.train.epoch = epoch
-            gen = torch.Generator().manual_seed(self.cfg.seed * 1000 + epoch)
-            yield from DataLoader(self.train, batch_size=self.cfg.batch, shuffle=True, drop_last=True, num_workers=self.cfg.workers, generator=gen, worker_init_fn=_one_thread)
-            epoch += 1
 
     def step(self, batch) -> dict[str, float]:
         x, y = batch
@@ -175,8 +167,3 @@ class TrajectoryJob:
             curved_right += int((pred & y).sum())
             curved += int(y.sum())
         return {"accuracy": round(right / max(n, 1), 4), "curved_recall": round(curved_right / max(curved, 1), 4)}
-
-    def save(self, path: Path, provenance: dict) -> None:
-        from .weights import save_checkpoint
-
-        save_checkpoint(path, FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)

@@ -15,7 +15,7 @@ from pathlib import Path
 from autosweep_cad.errors import WeightsError
 from autosweep_cad.staging import write_bytes_atomic
 
-__all__ = ["WEIGHTS_DIR", "save_checkpoint", "load_checkpoint", "shipped", "sha256", "publish"]
+__all__ = ["WEIGHTS_DIR", "load_checkpoint", "publish", "save_checkpoint", "sha256", "shipped"]
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 

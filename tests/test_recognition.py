@@ -20,7 +20,13 @@ from recognition.refine import DeformConv2d, RefineConfig, RefineNet, degrade
 from recognition.synth.engine import SynthConfig, scene_seed, write_scene
 from recognition.synth.scene import make_scene
 from recognition.train_geonet import FORMAT as GEONET_FORMAT
-from recognition.weights import WEIGHTS_DIR, load_checkpoint, save_checkpoint, sha256, shipped
+from recognition.weights import (
+    WEIGHTS_DIR,
+    load_checkpoint,
+    save_checkpoint,
+    sha256,
+    shipped,
+)
 
 SHIPPED = ("geonet.pt", "refine.pt", "trajectory.pt")
 
