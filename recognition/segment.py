@@ -26,7 +26,8 @@ __all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
 #: Masks are refined at most at this longer side and scaled up to the photo beyond it
 #: (stage 1 sees 256 px; the modeling stage works at 512 px).
 MAX_MASK_SIDE = 512
-#: Instances less confident than this are dropped.
+#: Instances less confident than this are dropped. Chosen on the validation scenes
+#: (`python bench/calibrate_score.py`), never on real photos.
 MIN_SCORE = 0.25
 #: Pass 2 runs when the object's box (grown by ZOOM_MARGIN on each side) is below this
 #: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it.
@@ -60,7 +61,7 @@ class Segmenter:
     against their checksums); ``refine=False`` skips stage 2.
     """
 
-    def __init__(self, geonet: Path | None = None, refine: Path | None | bool = None, *, threads: int | None = None):
+    def __init__(self, geonet: Path | None = None, refine: Path | None | bool = None, *, threads: int | None = None, min_score: float = MIN_SCORE):
         import torch
 
         from .geonet import GeoNet, GeoNetConfig
@@ -71,6 +72,7 @@ class Segmenter:
 
         if threads:
             torch.set_num_threads(threads)
+        self.min_score = min_score
         data = load_checkpoint(geonet or shipped("geonet.pt"), GEONET_FORMAT)
         self.net = GeoNet(GeoNetConfig.from_dict(data["config"]))
         self.net.load_state_dict(data["state_dict"])
@@ -150,7 +152,7 @@ class Segmenter:
             to_work = np.array([[sx, 0, x0 * ws + 0.5 * sx - 0.5], [0, sy, y0 * ws + 0.5 * sy - 0.5]], np.float32)
         probs = []
         for cls, _mask, score, prob in found:
-            if score < MIN_SCORE:
+            if score < self.min_score:
                 continue
             if box is None:
                 p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)

@@ -59,6 +59,9 @@ class TrainConfig:
     workers: int = 1
     #: The network's own config (a dict of the network config's fields).
     net: dict = field(default_factory=dict)
+    #: GeoNet only: weights of the centre heat-map loss and of the cuboid class.
+    center_weight: float = 1.0
+    cuboid_weight: float = 1.0
     #: A checkpoint to start from (training goes on from its weights with a fresh
     #: schedule); its provenance is kept in the new one's.
     init: str = ""

@@ -45,12 +45,16 @@ def _focal(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return loss.sum() / pos.sum().clamp(min=1)
 
 
-def geonet_loss(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def geonet_loss(out: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], *, center_weight: float = 1.0, cuboid_weight: float = 1.0) -> dict[str, torch.Tensor]:
+    """The loss terms and their sum. ``cuboid_weight`` weighs the cuboid class in the
+    cross-entropy (cuboids are the minority, and look like cylinders until their flat
+    faces are learned); ``center_weight`` weighs the heat-map terms."""
     terms = {}
+    weight = torch.tensor([1.0, 1.0, cuboid_weight])
     for i, name in enumerate(LAYERS):
         target = batch[name]
-        terms[f"loss_{name}"] = F.cross_entropy(out[name], target) + _dice(out[name], target)
-        terms[f"loss_{name}_center"] = _focal(out["center"][:, i], batch[f"{name}_heat"])
+        terms[f"loss_{name}"] = F.cross_entropy(out[name], target, weight=weight) + _dice(out[name], target)
+        terms[f"loss_{name}_center"] = center_weight * _focal(out["center"][:, i], batch[f"{name}_heat"])
         inside = (batch[f"{name}_inst"] > 0).unsqueeze(1).float()
         err = (out["offset"][:, 2 * i : 2 * i + 2] - batch[f"{name}_offset"] / OFFSET_SCALE).abs() * inside
         terms[f"loss_{name}_offset"] = err.sum() / inside.sum().clamp(min=1) / 2
@@ -92,7 +96,7 @@ class GeoNetJob(Job):
     def step(self, batch: dict) -> dict[str, float]:
         self.net.train()
         out = self.net(batch["image"])
-        terms = geonet_loss(out, batch)
+        terms = geonet_loss(out, batch, center_weight=self.cfg.center_weight, cuboid_weight=self.cfg.cuboid_weight)
         self.optimizer.zero_grad(set_to_none=True)
         terms["loss"].backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), 5.0)
