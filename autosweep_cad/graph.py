@@ -546,7 +546,9 @@ def _check_rules(graph: PartGraph) -> None:
         r = m[:3, :3]
         if not np.allclose(m[3], [0, 0, 0, 1], atol=tol.ROTATION_TOL):
             raise PartGraphError("camera.world_from_camera", "last row must be 0 0 0 1")
-        if not np.allclose(r @ r.T, np.eye(3), atol=tol.ROTATION_TOL) or np.linalg.det(r) < 0:
+        with np.errstate(all="ignore"):  # absurd entries overflow: no warning, just the error
+            orthonormal = np.allclose(r @ r.T, np.eye(3), atol=tol.ROTATION_TOL) and np.linalg.det(r) > 0
+        if not orthonormal:
             raise PartGraphError("camera.world_from_camera", "upper 3x3 must be a rotation (orthonormal, det +1)")
 
 

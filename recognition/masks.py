@@ -115,6 +115,7 @@ def _decode(path: Path, error: type[BadInputError], *, orient: bool):
     with catch_warnings():
         # Pillow warns above its own (higher) limit; the check below says it in one line.
         simplefilter("ignore", Image.DecompressionBombWarning)
+        simplefilter("ignore", UserWarning)  # e.g. "Corrupt EXIF data": the pixels still decode
         try:
             im = Image.open(path, formats=IMAGE_FORMATS)
         except Image.DecompressionBombError as err:
