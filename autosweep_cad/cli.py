@@ -242,7 +242,7 @@ EDIT_OPERATIONS = (
     "bend:PART:DEGREES               the axis into an arc (0 straightens)",
     "straighten:PART",
     "move:PART:DX,DY,DZ              with the part's children",
-    "rotate:PART:AXIS:DEGREES        AXIS x, y, z or ax,ay,az; about the first point",
+    "rotate:PART:AXIS:DEGREES[:X,Y,Z]  AXIS x, y, z or ax,ay,az; about X,Y,Z (default: the first point)",
     "swap:PART[:radius=MM | width=MM,height=MM]   circle <-> rectangle",
     "duplicate:PART:NEW[:DX,DY,DZ]",
     "delete:PART",

@@ -773,9 +773,9 @@ def _op_move(g, part, args, where):
 
 
 def _op_rotate(g, part, args, where):
-    if len(args) != 2:
-        raise BadInputError(where, "expected rotate:PART:AXIS:DEGREES (AXIS x, y, z or ax,ay,az)")
-    return rotate(g, part, args[0], args[1])
+    if len(args) not in (2, 3):
+        raise BadInputError(where, "expected rotate:PART:AXIS:DEGREES[:X,Y,Z] (AXIS x, y, z or ax,ay,az)")
+    return rotate(g, part, args[0], args[1], about=args[2] if len(args) == 3 else None)
 
 
 def _op_swap(g, part, args, where):

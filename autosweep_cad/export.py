@@ -173,17 +173,18 @@ def write_glb(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None
     import trimesh
 
     scene = trimesh.Scene()
-    image = None
+    photo = None
     if textures is not None:
         from PIL import Image
 
-        image = Image.fromarray(textures[0].image)
+        # One material for every part, so the GLB holds the photo once.
+        photo = trimesh.visual.material.PBRMaterial(
+            name="photo", baseColorTexture=Image.fromarray(textures[0].image), metallicFactor=0.0, roughnessFactor=0.8
+        )
     for k, ((name, mesh), color) in enumerate(zip(meshes, colors)):
         if textures is not None:
             tex = textures[k]
-            material = trimesh.visual.material.PBRMaterial(
-                name=name, baseColorTexture=image, metallicFactor=0.0, roughnessFactor=0.8
-            )
+            material = photo
             tm = trimesh.Trimesh(tex.vertices, tex.faces, process=False)
             tm.visual = trimesh.visual.TextureVisuals(uv=tex.uv, material=material)
         else:

@@ -7,8 +7,10 @@ coordinates of a vertex are where the recovered camera sees it:
   of every part, rendered here at the photo's size) takes its own projection.
 * A vertex on the far side takes the projection of its mirror image on the near side:
   the point of the same ring reflected across the plane through the axis that faces
-  the camera (for a rectangle, across the rectangle's side that faces the camera most),
-  so the back of a mug shows the front's pattern.
+  the camera (for a rectangle, across its sides that face away), so the back of a mug
+  shows the front's pattern. Where that point, or a front vertex itself, is hidden
+  behind another part (the body behind a handle), the point with left and right
+  swapped is used instead when the camera sees it.
 
 The meshes are those of :func:`autosweep_cad.mesh.mesh_part` (rings of the profile,
 ring-major, then two cap centres), so every ring vertex knows its ring.
@@ -138,8 +140,13 @@ def densify(mesh: TriMesh, rings: int = MIN_RINGS) -> TriMesh:
     return TriMesh(vertices, faces, regions.astype(np.int8), coords)
 
 
-def _mirrored(mesh: TriMesh, part, eye: np.ndarray) -> np.ndarray:
-    """Each ring vertex reflected to the camera's side of its ring (caps: themselves)."""
+def _mirrored(mesh: TriMesh, part, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two reflections of every ring vertex (cap centres stay):
+
+    * to the camera's side of its ring (the back mirrored onto the front);
+    * that point reflected again across the line of sight through the axis (left and
+      right swapped), for where the first is hidden behind another part.
+    """
     k, m = _rings(mesh)
     rings = mesh.vertices[: k * m].reshape(k, m, 3)
     centres = rings.mean(axis=1)  # circle: even angles; rectangle: its four corners
@@ -154,20 +161,29 @@ def _mirrored(mesh: TriMesh, part, eye: np.ndarray) -> np.ndarray:
     off = rings - centres[:, None, :]
     if isinstance(part.profile, Circle):
         d = np.einsum("kmj,kj->km", off, view)
-        reflected = off - 2 * np.where(d < 0, d, 0.0)[:, :, None] * view[:, None, :]
+        front = off - 2 * np.where(d < 0, d, 0.0)[:, :, None] * view[:, None, :]
+        d = np.einsum("kmj,kj->km", front, view)
+        swapped = 2 * d[:, :, None] * view[:, None, :] - front
     else:
         a = math.radians(part.profile.angle_deg)
         ax_w = math.cos(a) * normals + math.sin(a) * binormal  # the width direction
         ax_h = np.cross(tangents, ax_w)
-        reflected = off.copy()
+        front = off.copy()
+        facing = []
         for ax in (ax_w, ax_h):
-            facing = np.einsum("kj,kj->k", ax, view)  # how much this side faces the camera
+            f = np.einsum("kj,kj->k", ax, view)  # how much this side faces the camera
             u = np.einsum("kmj,kj->km", off, ax)
-            flip = u * facing[:, None] < 0  # on the side of this axis that faces away
-            reflected -= np.where(flip, 2 * u, 0.0)[:, :, None] * ax[:, None, :]
-    out = mesh.vertices.copy()
-    out[: k * m] = (centres[:, None, :] + reflected).reshape(-1, 3)
-    return out
+            flip = u * f[:, None] < 0  # on the side of this axis that faces away
+            front -= np.where(flip, 2 * u, 0.0)[:, :, None] * ax[:, None, :]
+            facing.append(np.abs(f))
+        # left-right: flip along the axis that faces the camera least
+        side = np.where((facing[0] < facing[1])[:, None], ax_w, ax_h)
+        u = np.einsum("kmj,kj->km", front, side)
+        swapped = front - 2 * u[:, :, None] * side[:, None, :]
+    out1, out2 = mesh.vertices.copy(), mesh.vertices.copy()
+    out1[: k * m] = (centres[:, None, :] + front).reshape(-1, 3)
+    out2[: k * m] = (centres[:, None, :] + swapped).reshape(-1, 3)
+    return out1, out2
 
 
 def project_photo(graph: PartGraph, meshes: Sequence[tuple[str, TriMesh]], photo: np.ndarray) -> list[PartTexture]:
@@ -194,9 +210,14 @@ def project_photo(graph: PartGraph, meshes: Sequence[tuple[str, TriMesh]], photo
         # A pixel spans z / f mm of surface, and more in depth where the surface slants.
         tol = slack + 2.0 * (z / camera.fx) / np.maximum(cos, 0.1)
         visible = (cos > 0) & _unoccluded(xy, z, depth, tol)
-        mirror = _mirrored(mesh, part, eye)
-        mxy, _ = project(camera, mirror)
-        uvpx = np.where(visible[:, None], xy, mxy)
+        # Not seen: the mirror image on the camera's side, or, where another part hides
+        # that, the same point with left and right swapped if the camera sees it.
+        front, swapped = _mirrored(mesh, part, eye)
+        fxy, fz = project(camera, front)
+        sxy, sz = project(camera, swapped)
+        loose = slack + 2.0 * (np.abs(z) / camera.fx) / 0.3
+        use_swapped = ~_unoccluded(fxy, fz, depth, loose) & _unoccluded(sxy, sz, depth, loose)
+        uvpx = np.where(visible[:, None], xy, np.where(use_swapped[:, None], sxy, fxy))
         uv = np.column_stack([uvpx[:, 0] / camera.width, 1.0 - uvpx[:, 1] / camera.height])
         uv = np.clip(np.nan_to_num(uv, nan=0.5), 0.0, 1.0)
         out.append(PartTexture(mesh.vertices, mesh.faces, uv, visible, np.ascontiguousarray(photo[..., :3], dtype=np.uint8)))

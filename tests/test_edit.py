@@ -195,6 +195,8 @@ def test_move_and_rotate_carry_the_subtree(mug):
     assert volume(r, "handle_0") == pytest.approx(volume(mug, "handle_0"), rel=1e-6)
     lo, hi = bbox(r, "handle_0")
     assert lo[1] > 30 and abs(lo[0]) < 6  # now on the +y side
+    two = E.edit_graph(E.duplicate(mug, "handle_0", "handle_1"), [("op", "rotate:handle_1:z:180:0,0,0")])
+    assert two.part("handle_1").trajectory.points[0] == pytest.approx((-36, 0, 76), abs=1e-9)
     tilt = E.rotate(mug, "handle_0", (0, 1, 0), 10)
     assert tilt.part("body_0") == mug.part("body_0")
 
