@@ -7,8 +7,10 @@
    (its smallest half-size at least three walls), the same axis trimmed by the wall
    at its ends, swept with the profile shrunk by the wall (by the wall over the cosine
    of the side's slope, so a tapered side keeps its normal thickness). Each cavity is
-   clipped to its own part (the other parts are cut out of it), so every cavity stays a
-   wall away from the outside and from every other cavity. A vessel, the circle-profile
+   clipped to its own part (the other parts, except those attached below it, are cut out of
+   it), so every cavity stays a wall away from the outside and from every other cavity;
+   what a child holds inside its parent's cavity (a handle's buried end) is hollowed away
+   with it, so a mug's inside is smooth. A vessel, the circle-profile
    part whose upright end cap is the model's top, keeps its cavity open through that
    cap: cups, mugs, vases and lamp shades are open at the top.
 2. **Fuses** the parts and cuts the cavities out: one solid.
@@ -141,6 +143,18 @@ def _vessel(graph: PartGraph, solids: dict[str, Solid]) -> tuple[Part, bool] | N
             if tangent[2] > 0.999 and abs(point[2] - top) <= 1e-4 * size:
                 return p, at_end
     return None
+
+
+def _descendants(graph: PartGraph, name: str) -> set[str]:
+    """Every part attached below ``name`` (children, their children, ...)."""
+    out, todo = set(), [name]
+    while todo:
+        n = todo.pop()
+        for p in graph.parts:
+            if p.parent == n and p.name not in out:
+                out.add(p.name)
+                todo.append(p.name)
+    return out
 
 
 def _part_z(part: Part) -> np.ndarray:
@@ -290,8 +304,9 @@ def make_print(graph: PartGraph, options: PrintOptions = PrintOptions()):
             if cavity is None:
                 report.left_solid.append(p.name)
                 continue
+            below = _descendants(graph, p.name)
             for other in names:
-                if other != p.name and _overlaps(cavity, solids[other]):
+                if other != p.name and other not in below and _overlaps(cavity, solids[other]):
                     cavity = cavity.cut(solids[other])
             fused = fused.cut(cavity)
             report.hollowed.append(p.name)

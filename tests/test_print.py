@@ -103,6 +103,8 @@ def test_hollow_mug_is_open_at_the_top(hollow_mug, tmp_path):
     # No surface covers the mouth: nothing inside the rim above the floor but the inner wall.
     lid = (tris[:, :, 2].min(axis=1) > 95 - 1e-3) & (r < 38 - 0.5)
     assert not lid.any()
+    inside = (r < 38 - 0.5) & (centroid[:, 2] > 2.0 + 1e-3)
+    assert not inside.any(), "the handle's buried ends are hollowed away: a smooth inside"
     floor = (np.abs(tris[:, :, 2] - 2.0).max(axis=1) < 1e-3) & (r < 37)
     assert floor.any(), "the inside floor is 2 mm above the bed"
     # body: outer cylinder minus a 38 mm cavity from z = 2 up, plus the handle outside the body
