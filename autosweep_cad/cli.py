@@ -117,15 +117,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "run",
-        help="photo + part masks -> part graph -> CAD (the AutoSweep modeling stage)",
-        description="Recover every part of the object in PHOTO from its part masks and write "
-        "model.step, model.stl, model.3mf, model.glb, parts.json, overlay.png and masks/.",
-        epilog="examples:\n  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
+        help="photo (+ part masks) -> part graph -> CAD (fully automatic without --masks)",
+        description="Recover every part of the object in PHOTO and write model.step, model.stl, "
+        "model.3mf, model.glb, parts.json, overlay.png and masks/. Without --masks the part masks are "
+        "predicted by the shipped GeoNet; with --masks the network is skipped.",
+        epilog="examples:\n  autosweep run samples/mug.jpg -o out/mug\n  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
         "  autosweep run photo.jpg --masks labels.json --fov 45 -o out/photo --size 120\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("photo", type=Path, metavar="PHOTO", help="the photograph (JPEG, PNG, WebP, TIFF, BMP)")
-    p.add_argument("--masks", type=Path, required=True, metavar="DIR", help="folder of <class>_<k>.png masks, or a COCO .json")
+    p.add_argument("--masks", type=Path, default=None, metavar="DIR", help="folder of <class>_<k>.png masks, or a COCO .json (default: predict them)")
+    p.add_argument("--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
     cam = p.add_mutually_exclusive_group()
     cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known")
@@ -146,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="report folder")
     p.add_argument("--masks", default="given", choices=["given", "predicted"], help="which masks to model from (default given)")
     p.add_argument("--known-camera", action="store_true", help="give the true focal length instead of estimating it")
+    p.add_argument("--no-refine", dest="refine", action="store_false", help="with --masks predicted: skip GeoNet's boundary refinement")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N scenes")
     _common(p)
     p.set_defaults(func=cmd_eval)
@@ -194,6 +197,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of each model in mm (default 100)")
     _common(p)
     p.set_defaults(func=cmd_batch)
+
+    p = sub.add_parser(
+        "train",
+        help="train a recognition network on `autosweep synth` data (CPU)",
+        description="Train GeoNet (segmentation), its refinement or the straight/curved classifier from a TOML "
+        "config; writes the checkpoint, log.jsonl and curves.png into the config's out folder.",
+        epilog="example:\n  autosweep synth 5000 -o data/train --seed 1000 && autosweep synth 300 -o data/val --seed 2000\n"
+        "  autosweep train --config recognition/configs/geonet.toml\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", type=Path, default=None, metavar="FILE", help="TOML config (default: the built-in GeoNet config)")
+    p.add_argument("--out", default=None, metavar="DIR", help="override the config's out folder")
+    p.add_argument("--steps", type=int, default=None, help="override the config's step count")
+    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    _common(p)
+    p.set_defaults(func=cmd_train)
     return parser
 
 
@@ -294,7 +313,7 @@ def cmd_print(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     import math
 
-    from recognition.run import run_with_masks
+    from recognition.run import run_photo, run_with_masks
 
     if args.size is not None and not (0 < args.size < 1e5) or not math.isfinite(args.size):
         raise BadInputError("--size", f"must be a positive length in mm (got {args.size})")
@@ -302,7 +321,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
     if args.fov is not None and not 1 <= args.fov <= 170:
         raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
-    report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size)
+    if args.masks is None:
+        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine)
+    else:
+        report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size)
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
@@ -313,7 +335,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from recognition.evaluate import EvalConfig, evaluate
 
-    report = evaluate(args.set_dir, args.out, EvalConfig(known_camera=args.known_camera, masks=args.masks, limit=args.limit), progress=not args.quiet)
+    report = evaluate(args.set_dir, args.out, EvalConfig(known_camera=args.known_camera, masks=args.masks, limit=args.limit, refine=args.refine), progress=not args.quiet)
     s = report["summary"]["all"]
     _say(args, f"{s['modeled']}/{s['scenes']} scene(s) modeled, silhouette IoU {s.get('iou_mean', float('nan')):.3f} -> {args.out}/report.md")
     return ExitCode.OK
@@ -328,6 +350,16 @@ def cmd_synth(args: argparse.Namespace) -> int:
     summaries = generate(cfg, args.out, progress=not args.quiet)
     dt = time.perf_counter() - t0
     _say(args, f"{len(summaries)} scene(s) in {args.out} ({dt:.1f} s, {len(summaries) / max(dt, 1e-9):.1f} scenes/s)")
+    return ExitCode.OK
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from recognition.train import load_config, train
+
+    cfg = load_config(args.config, out=args.out, steps=args.steps, seed=args.seed)
+    command = "autosweep train " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train"] else sys.argv[1:])
+    metrics = train(cfg, progress=not args.quiet, command=command.strip())
+    _say(args, f"trained {cfg.task} for {cfg.steps} steps -> {cfg.out}/{cfg.task}.pt; " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if k.endswith("mean") or k == "accuracy"))
     return ExitCode.OK
 
 

@@ -59,6 +59,8 @@ class EvalConfig:
     refine: bool = True
 
     def check(self) -> EvalConfig:
+        if self.limit is not None and self.limit <= 0:
+            raise BadInputError("--limit", f"must be > 0 (got {self.limit})")
         if self.masks not in ("given", "predicted"):
             raise BadInputError("--masks", f"must be given or predicted (got {self.masks})")
         return self

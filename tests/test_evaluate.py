@@ -43,9 +43,17 @@ def test_real_folders_get_silhouette_metrics(tiny_set, tmp_path):
     assert all("iou" in r and "err3d" not in r for r in rows)
 
 
+def test_eval_with_predicted_masks_reports_the_mask_metrics(tiny_set, tmp_path):
+    out = tmp_path / "r"
+    assert main(["eval", str(tiny_set), "-o", str(out), "--masks", "predicted", "-q"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    masks = report["summary"]["masks"]
+    for key in ("iou_mean", "ap50_mean", "ap70_mean", "ap90_mean"):
+        assert 0.0 <= masks[key] <= 1.0, key
+    assert "AP@0.7" in (out / "report.md").read_text()
+
+
 def test_eval_cli_errors(tiny_set, tmp_path, capsys):
-    assert main(["eval", str(tiny_set), "-o", str(tmp_path / "r"), "--masks", "predicted"]) == 2
-    assert "predicted masks need the segmentation network" in capsys.readouterr().err
     assert main(["eval", str(tmp_path / "nowhere"), "-o", str(tmp_path / "r")]) == 2
     assert "no such folder" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()

@@ -129,7 +129,7 @@ def test_run_writes_every_output(tmp_path, capsys):
     code, out, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out", "--fov", "40"], capsys)
     assert code == 0, err
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == ["masks", "model.3mf", "model.glb", "model.step", "model.stl", "overlay.png", "parts.json"]
+    assert names == ["masks", "model.3mf", "model.glb", "model.step", "model.stl", "model_build123d.py", "model_cadquery.py", "overlay.png", "parts.json"]
     g = load_graph(tmp_path / "out" / "parts.json")
     assert g.camera.width == 320 and g.camera.height == 200
     assert sorted(p.name for p in (tmp_path / "out" / "masks").iterdir()) == ["cylinder_body_0.png", "cylinder_body_1.png", "cylinder_profile_0.png", "cylinder_profile_1.png"]
