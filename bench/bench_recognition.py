@@ -48,14 +48,25 @@ def _union(masks, body: bool, shape) -> np.ndarray:
     return np.any(sel, 0) if sel else np.zeros(shape, bool)
 
 
+def true_masks(scene: Path) -> list[tuple[MaskClass, np.ndarray]]:
+    """A synthetic scene's masks as they are: an occluded part can be in two pieces,
+    which ``read_masks`` (made for masks a user draws) refuses."""
+    from PIL import Image
+
+    out = []
+    for png in sorted((scene / "masks").glob("*.png")):
+        cls = MaskClass(png.stem.rsplit("_", 1)[0])
+        out.append((cls, np.asarray(Image.open(png)) >= 128))
+    return out
+
+
 def score_set(scenes: list[Path], seg: Segmenter) -> dict:
     from autosweep_cad.errors import NothingFoundError
 
     scores = MaskScores()
     for d in scenes:
         photo = load_photo(d / "image.jpg")
-        truth = read_masks(d / "masks")
-        true = [(i.cls, i.mask) for i in truth.instances]
+        true = true_masks(d)
         try:
             s = seg(photo)
             pred = [(i.cls, i.mask, s.scores[i.name]) for i in s.masks.instances]
@@ -74,12 +85,14 @@ def trajectory_accuracy(scenes: list[Path]) -> dict:
     for d in scenes:
         meta = json.loads((d / "scene.json").read_text())
         parts = {p["name"]: p for p in json.loads((d / "parts.json").read_text())["parts"]}
-        masks = read_masks(d / "masks")
-        prof = _union(masks, False, (masks.height, masks.width))
+        from PIL import Image
+
+        files = {e["file"]: np.asarray(Image.open(d / e["file"])) >= 128 for e in meta["instances"] if e["file"]}
+        prof = np.any([m for f, m in files.items() if "_profile_" in f] or [np.zeros(next(iter(files.values())).shape, bool)], 0)
         for inst in meta["instances"]:
             if not inst["file"] or not inst["class"].endswith("_body"):
                 continue
-            body = next(i.mask for i in masks.instances if f"masks/{i.name}.png" == inst["file"])
+            body = files[inst["file"]]
             curved = parts[inst["part"]]["trajectory"]["curve"] != "line"
             ok = (clf.p_curved(body, prof) > 0.5) == curved
             right += ok

@@ -69,7 +69,8 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
         Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png")
         write_masks(mask_set, stage / "masks")
         if scores is not None:
-            (stage / "masks" / "scores.json").write_text(json.dumps(scores, indent=1, sort_keys=True))
+            # Beside masks/, not in it: masks/ stays a valid --masks folder.
+            (stage / "mask_scores.json").write_text(json.dumps(scores, indent=1, sort_keys=True))
     t4 = time.perf_counter()
     seconds = {**seconds, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
     return replace(result, seconds=seconds)

@@ -126,9 +126,17 @@ def provenance_table() -> str:
         prov = torch.load(path, map_location="cpu", weights_only=True)["provenance"]
         metrics = ", ".join(f"{k} {v:.3f}" for k, v in prov.get("metrics", {}).items() if k.endswith("mean") or k in ("accuracy", "curved_recall", "iou_coarse", "iou_refined"))
         cfg = prov.get("config", {})
+        made, steps, seconds = f"`{prov.get('command')}`", prov.get("steps", 0), prov.get("train_seconds", 0)
+        # A run continued from a checkpoint: the whole chain, first run first.
+        init = prov.get("init")
+        while init:
+            made = f"`{init.get('command')}` ({init.get('steps')} steps), then " + made
+            steps += init.get("steps", 0)
+            seconds += init.get("train_seconds", 0)
+            init = init.get("init")
         lines.append(
-            f"| `{name}` | {path.stat().st_size / 2**20:.2f} | {prov.get('steps')} | {prov.get('train_seconds', 0) / 60:.0f} min | "
-            f"`{prov.get('command')}` (data: `{cfg.get('train_set')}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
+            f"| `{name}` | {path.stat().st_size / 2**20:.2f} | {steps} | {seconds / 60:.0f} min | "
+            f"{made} (data: `{cfg.get('train_set')}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
         )
     lines += ["", "The data: `autosweep synth 5000 -o data/train --seed 1000` and `autosweep synth 300 -o data/val --seed 2000`.", ""]
     return "\n".join(lines)
