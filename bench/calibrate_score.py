@@ -31,7 +31,7 @@ def main() -> None:
     scenes = sorted(p for p in args.set.glob("scene_*") if (p / "scene.json").is_file())[: args.count]
     print("| threshold | mean IoU | AP@0.5 | AP@0.7 |")
     print("|---:|---:|---:|---:|")
-    for t in (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4):
+    for t in (0.05, 0.1, 0.2, 0.3):
         s = score_set(scenes, Segmenter(min_score=t))
         print(f"| {t} | {s['iou_mean']:.3f} | {s['ap50_mean']:.3f} | {s['ap70_mean']:.3f} |")
 
