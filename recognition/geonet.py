@@ -22,11 +22,13 @@ weights, so a checkpoint always rebuilds the network that made it.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from .weights import PlainConfig
 
 __all__ = ["HEADS", "OFFSET_SCALE", "GeoNet", "GeoNetConfig"]
 
@@ -37,7 +39,7 @@ HEADS = {"body": 3, "profile": 3, "center": 2, "offset": 4}
 
 
 @dataclass(frozen=True)
-class GeoNetConfig:
+class GeoNetConfig(PlainConfig):
     """The network's shape and the input it expects."""
 
     #: The photo is resized so that its longer side is this many pixels (a multiple of 32).
@@ -60,17 +62,6 @@ class GeoNetConfig:
             raise ValueError(f"head_stride must be 2 or 4 (got {self.head_stride})")
         if len(self.widths) != 5 or len(self.blocks) != 5:
             raise ValueError("widths and blocks need one entry per stride 2, 4, 8, 16, 32")
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> GeoNetConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown GeoNet config field(s): {', '.join(sorted(unknown))}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 def _cbr(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:

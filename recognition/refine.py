@@ -24,7 +24,7 @@ input; the true mask is the target.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .train import Job
+from .weights import PlainConfig
 
 __all__ = ["FORMAT", "DeformConv2d", "RefineConfig", "RefineJob", "RefineNet", "crop_box", "degrade", "image_maps", "refine_mask"]
 
@@ -41,7 +42,7 @@ INPUTS = ("prob", "edge", "contour")
 
 
 @dataclass(frozen=True)
-class RefineConfig:
+class RefineConfig(PlainConfig):
     #: Side of the square training patches, cut at the image's own resolution around the
     #: instance's boundary. The network is fully convolutional: at inference it runs on the
     #: instance's whole box, at the same resolution, so no scale changes between the two.
@@ -55,16 +56,6 @@ class RefineConfig:
             raise ValueError(f"refine inputs must include 'prob' and come from {INPUTS} (got {self.inputs})")
         if self.patch % 4:
             raise ValueError(f"refine patch must be a multiple of 4 (got {self.patch})")
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> RefineConfig:
-        known = {f.name for f in fields(cls)}
-        if set(data) - known:
-            raise ValueError(f"unknown refine config field(s): {', '.join(sorted(set(data) - known))}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 class DeformConv2d(nn.Module):

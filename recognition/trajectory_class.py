@@ -8,7 +8,7 @@ The modeling stage fits only the predicted kind when the network is sure, and bo
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .train import Job
+from .weights import PlainConfig
 
 __all__ = ["FORMAT", "LeNet", "LeNetConfig", "TrajectoryClassifier", "TrajectoryJob", "crop_body"]
 
@@ -25,19 +26,9 @@ SIZE = 56
 
 
 @dataclass(frozen=True)
-class LeNetConfig:
+class LeNetConfig(PlainConfig):
     channels: tuple[int, ...] = (8, 16, 32)
     hidden: int = 64
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> LeNetConfig:
-        known = {f.name for f in fields(cls)}
-        if set(data) - known:
-            raise ValueError(f"unknown LeNet config field(s): {', '.join(sorted(set(data) - known))}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 class LeNet(nn.Module):

@@ -15,9 +15,28 @@ from pathlib import Path
 from autosweep_cad.errors import WeightsError
 from autosweep_cad.staging import write_bytes_atomic
 
-__all__ = ["WEIGHTS_DIR", "load_checkpoint", "publish", "save_checkpoint", "sha256", "shipped"]
+__all__ = ["WEIGHTS_DIR", "PlainConfig", "load_checkpoint", "publish", "save_checkpoint", "sha256", "shipped"]
 
 WEIGHTS_DIR = Path(__file__).with_name("weights")
+
+
+class PlainConfig:
+    """Mixin for the networks' frozen config dataclasses: stored in a checkpoint as plain
+    data (tuples as lists), rebuilt from it with unknown fields refused."""
+
+    def to_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        from dataclasses import fields
+
+        unknown = set(data) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} field(s): {', '.join(sorted(unknown))}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 def sha256(path: Path) -> str:
