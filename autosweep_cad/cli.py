@@ -128,6 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("photo", type=Path, metavar="PHOTO", help="the photograph (JPEG, PNG, WebP, TIFF, BMP)")
     p.add_argument("--masks", type=Path, default=None, metavar="DIR", help="folder of <class>_<k>.png masks, or a COCO .json (default: predict them)")
     p.add_argument("--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)")
+    p.add_argument("--print", dest="to_print", action="store_true", help="also prepare a 3D print into OUT/print/ (as `autosweep print`)")
+    p.add_argument("--shell", type=float, default=None, metavar="MM", help="with --print: hollow the print with this wall (default solid)")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
     cam = p.add_mutually_exclusive_group()
     cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known")
@@ -321,10 +323,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
     if args.fov is not None and not 1 <= args.fov <= 170:
         raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
+    print_options = None
+    if args.to_print:
+        from .printing import PrintOptions
+
+        print_options = PrintOptions(shell_mm=args.shell).check()
+    elif args.shell is not None:
+        raise BadInputError("--shell", "needs --print")
     if args.masks is None:
-        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine)
+        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine, print_options=print_options)
     else:
-        report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size)
+        report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, print_options=print_options)
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())

@@ -52,7 +52,7 @@ def _name(photo: Path) -> str:
     return stem if stem.isidentifier() else "model"
 
 
-def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, size_mm, scores: dict | None, seconds: dict) -> ModelingResult:
+def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, size_mm, scores: dict | None, seconds: dict, print_options=None) -> ModelingResult:
     from PIL import Image
 
     from autosweep_cad.build import build_model
@@ -71,9 +71,15 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
         if scores is not None:
             # Beside masks/, not in it: masks/ stays a valid --masks folder.
             (stage / "mask_scores.json").write_text(json.dumps(scores, indent=1, sort_keys=True))
+        thin: list[str] = []
+        if print_options is not None:
+            # Inside the run's staging, so the run and its print land together or not at all.
+            from autosweep_cad.printing import prepare_print
+
+            thin = list(prepare_print(result.graph, stage / "print", print_options).thin)
     t4 = time.perf_counter()
     seconds = {**seconds, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
-    return replace(result, seconds=seconds)
+    return replace(result, seconds=seconds, warnings=(*result.warnings, *thin))
 
 
 def run_with_masks(
@@ -84,10 +90,13 @@ def run_with_masks(
     focal_px: float | None = None,
     fov_deg: float | None = None,
     size_mm: float = 100.0,
+    print_options=None,
 ) -> ModelingResult:
     """Photo + masks -> part graph -> CAD files in ``out`` (nothing written on failure).
 
-    Returns the modeling result, its ``seconds`` extended to every stage of the run.
+    ``print_options`` (:class:`autosweep_cad.printing.PrintOptions`) also writes the
+    print files of ``autosweep print`` into ``out/print/``. Returns the modeling result,
+    its ``seconds`` extended to every stage of the run.
     """
     t0 = time.perf_counter()
     check_output_dir(out)
@@ -96,7 +105,7 @@ def run_with_masks(
     if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
         raise MaskError(str(masks), f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}")
     seconds = {"read": time.perf_counter() - t0}
-    return _model_and_write(image, mask_set, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=None, seconds=seconds)
+    return _model_and_write(image, mask_set, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=None, seconds=seconds, print_options=print_options)
 
 
 def run_photo(
@@ -107,6 +116,7 @@ def run_photo(
     fov_deg: float | None = None,
     size_mm: float = 100.0,
     refine: bool = True,
+    print_options=None,
 ) -> ModelingResult:
     """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
 
@@ -122,5 +132,5 @@ def run_photo(
     except NothingFoundError as err:
         raise NothingFoundError(str(photo), err.what) from None
     seconds = {"read": t1 - t0, **seg.seconds}
-    result = _model_and_write(image, seg.masks, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=seg.scores, seconds=seconds)
+    result = _model_and_write(image, seg.masks, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=seg.scores, seconds=seconds, print_options=print_options)
     return replace(result, warnings=(*seg.masks.warnings, *result.warnings))

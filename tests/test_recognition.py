@@ -226,3 +226,22 @@ def test_segmenter_raises_nothing_found_directly():
 
     with pytest.raises(NothingFoundError, match="no part found"):
         segmenter(True)(np.full((128, 128, 3), 200, np.uint8))
+
+
+def test_run_with_print_writes_a_sliceable_print_beside_the_model(tmp_path):
+    from helpers import ROOT
+
+    out = tmp_path / "out"
+    code = main(["run", str(ROOT / "samples" / "mug.jpg"), "--masks", str(ROOT / "samples" / "mug_masks"), "-o", str(out), "--print", "-q"])
+    assert code == ExitCode.OK
+    for name in ("model.step", "print/print.stl", "print/print.3mf", "print/print.json"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "print" / "print.json").read_text())
+    assert report and not list(out.glob(".*"))  # no staging left behind
+
+
+def test_shell_without_print_is_bad_input(tmp_path, capsys):
+    from helpers import ROOT
+
+    assert main(["run", str(ROOT / "samples" / "mug.jpg"), "-o", str(tmp_path / "o"), "--shell", "2"]) == ExitCode.BAD_INPUT
+    assert "--shell" in capsys.readouterr().err and not (tmp_path / "o").exists()
