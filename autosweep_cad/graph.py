@@ -464,9 +464,13 @@ def _graph_from_valid_dict(doc: dict[str, Any]) -> PartGraph:
             )
         td = pd["trajectory"]
         normal = _vec(td["plane"]["normal"])
-        length = math.sqrt(sum(c * c for c in normal))
-        if length < 1e-12:
+        # Divide by the largest component first: squaring 1e300 overflows to inf, and
+        # the "unit" normal would come out as zero.
+        big = max(abs(c) for c in normal)
+        if big < 1e-12:
             raise PartGraphError(f"{pd['name']}.trajectory.plane.normal", "must not be the zero vector")
+        normal = tuple(c / big for c in normal)
+        length = math.sqrt(sum(c * c for c in normal))
         normal = (normal[0] / length, normal[1] / length, normal[2] / length)
         traj = Trajectory(
             curve=CurveKind(td["curve"]),

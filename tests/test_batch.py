@@ -263,7 +263,9 @@ def test_interrupted_batch_resumes_where_it_stopped(cluster, scenes, tmp_path):
     _wait_idle(cluster)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "autosweep_cad", "batch", str(scenes), "-o", str(out), "--scheduler", cluster.scheduler.address, "-q", *RUN_ARGS]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A shell that starts the test run in the background (`cmd &`) leaves SIGINT ignored,
+    # and the child would inherit that; give it the default, as a terminal's Ctrl-C has.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while not (out / REPORT).exists() or len((out / REPORT).read_text().splitlines()) < 2:
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
