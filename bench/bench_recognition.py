@@ -43,10 +43,6 @@ from recognition.synth.engine import SynthConfig, generate
 from recognition.weights import WEIGHTS_DIR
 
 
-def _union(masks, body: bool, shape) -> np.ndarray:
-    sel = [i.mask for i in masks.instances if i.cls.is_body == body]
-    return np.any(sel, 0) if sel else np.zeros(shape, bool)
-
 
 def true_masks(scene: Path) -> list[tuple[MaskClass, np.ndarray]]:
     """A synthetic scene's masks as they are: an occluded part can be in two pieces,
@@ -111,15 +107,14 @@ def real_photos(real: Path, out: Path) -> list[dict]:
         image = next(p for p in sorted(d.iterdir()) if p.stem == "image")
         photo = load_photo(image)
         given = read_masks(d / "masks", shape=photo.shape[:2])
-        shape = photo.shape[:2]
         row = {"photo": d.name, "size": f"{photo.shape[1]}x{photo.shape[0]}"}
         try:
             seg = segmenter(True)(photo)
-            row["body_iou"] = round(mask_iou(_union(seg.masks, True, shape), _union(given, True, shape)), 4)
-            row["profile_iou"] = round(mask_iou(_union(seg.masks, False, shape), _union(given, False, shape)), 4)
+            row["body_iou"] = round(mask_iou(seg.masks.union(seg.masks.bodies), given.union(given.bodies)), 4)
+            row["profile_iou"] = round(mask_iou(seg.masks.union(seg.masks.profiles), given.union(given.profiles)), 4)
             row["instances"] = {c.value: len(seg.masks.of(c)) for c in MaskClass if seg.masks.of(c)}
             res = run_photo(image, out / d.name)
-            truth = _union(given, True, shape) | _union(given, False, shape)
+            truth = given.union()
             row["model_iou"] = round(mask_iou(model_silhouette(res.graph), truth), 4)
             row["parts"] = len(res.graph.parts)
             row["status"] = "ok"

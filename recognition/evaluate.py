@@ -141,14 +141,12 @@ def _score(name: str, photo: np.ndarray, masks_dir: Path, focal: float | None, t
                 raise
             masks = seg.masks
             mask_scores.add([(i.cls, i.mask) for i in given.instances], [(i.cls, i.mask, seg.scores[i.name]) for i in masks.instances])
-            row["mask_iou"] = {c: _iou(np.any([i.mask for i in masks.of(c)] or [np.zeros(photo.shape[:2], bool)], 0), np.any([i.mask for i in given.of(c)] or [np.zeros(photo.shape[:2], bool)], 0)) for c in MaskClass if given.of(c)}
+            row["mask_iou"] = {c: _iou(masks.union(masks.of(c)), given.union(given.of(c))) for c in MaskClass if given.of(c)}
         res = model_from_masks(masks, focal_px=focal, classifier=trajectory_classifier())
     except AutosweepError as err:
         return {**row, "status": "no_part" if err.exit_code == 3 else "error", "message": str(err)}
     seconds = time.perf_counter() - t0
-    union = np.zeros((given.height, given.width), dtype=bool)
-    for inst in given.instances:
-        union |= inst.mask
+    union = given.union()
     row.update(
         status="ok",
         iou=_iou(model_silhouette(res.graph), union),

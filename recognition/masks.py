@@ -84,6 +84,13 @@ class MaskSet:
     def of(self, cls: MaskClass) -> list[Instance]:
         return [i for i in self.instances if i.cls is cls]
 
+    def union(self, instances: list[Instance] | None = None) -> np.ndarray:
+        """(H, W) bool: the pixels of ``instances`` (default: of every instance)."""
+        out = np.zeros((self.height, self.width), dtype=bool)
+        for inst in self.instances if instances is None else instances:
+            out |= inst.mask
+        return out
+
     @property
     def bodies(self) -> list[Instance]:
         return [i for i in self.instances if i.cls.is_body]

@@ -684,9 +684,7 @@ def model_from_masks(
     estimated = focal_px is None
     curved = None
     if classifier is not None:
-        profiles = np.zeros((masks.height, masks.width), bool)
-        for p in masks.profiles:
-            profiles |= p.mask
+        profiles = masks.union(masks.profiles)
         curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
     f = estimate_focal(masks, labels, cx, cy, curved) if estimated else float(focal_px) * work_scale
     t2 = time.perf_counter()

@@ -25,7 +25,6 @@ input; the true mask is the target.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -229,15 +228,13 @@ class RefineJob(Job):
     FORMAT = FORMAT
 
     def __init__(self, cfg):
-        from .dataset import build_cache
-
         self.cfg = cfg
         self.net_cfg = RefineConfig.from_dict(cfg.net)
-        cache = Path(cfg.cache_dir)
-        self.data = _RefineData(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), self.net_cfg, cfg.seed)
-        self.val = _RefineData(build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name), self.net_cfg, cfg.seed + 1)
+        train, val = self._caches()
+        self.data = _RefineData(train, self.net_cfg, cfg.seed)
+        self.val = _RefineData(val, self.net_cfg, cfg.seed + 1)
         self.net = RefineNet(self.net_cfg)
-        self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.optimizer = self._optimizer()
 
     def step(self, batch) -> dict[str, float]:
         x, y = batch

@@ -85,12 +85,12 @@ class Segmenter:
             self.refiner.eval()
 
     def heads(self, image: np.ndarray):
-        """Stage 1 on a photo (H, W, 3) uint8: the head logits at the network's size and
-        the scale from the photo to it."""
+        """Stage 1 on a photo (H, W, 3) uint8: the head logits at the network's size
+        (longer side ``input_size``)."""
         import torch
 
         side = self.net.cfg.input_size
-        small, scale = _resize_to(image, side)
+        small, _ = _resize_to(image, side)
         h, w = small.shape[:2]
         # Pad to a multiple of 32 with mid gray (what the network saw least of: no edges).
         ph, pw = -(-h // 32) * 32, -(-w // 32) * 32
@@ -99,7 +99,7 @@ class Segmenter:
         x = torch.from_numpy(pad).permute(2, 0, 1)[None].float() / 255
         with torch.no_grad():
             out = self.net(x)
-        return {k: v[..., :h, :w] for k, v in out.items()}, scale
+        return {k: v[..., :h, :w] for k, v in out.items()}
 
     def _zoom_box(self, out: dict, shape: tuple[int, int]) -> tuple[int, int, int] | None:
         """Square box (x0, y0, side) in photo pixels around what pass 1 found, when the
@@ -130,7 +130,7 @@ class Segmenter:
 
         t0 = time.perf_counter()
         h, w = image.shape[:2]
-        out, _ = self.heads(image)
+        out = self.heads(image)
         # Pass 2: a small object is looked at again, cropped and enlarged to the
         # network's full input (what a detector's second stage does with its boxes).
         box = self._zoom_box(out, (h, w))
@@ -138,7 +138,7 @@ class Segmenter:
             x0, y0, side = box
             m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
             crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
-            out, _ = self.heads(crop)
+            out = self.heads(crop)
         found = heads_to_instances(out)
         t1 = time.perf_counter()
         work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))

@@ -87,6 +87,18 @@ class Job:
 
     FORMAT = ""
 
+    def _caches(self) -> tuple[dict, dict]:
+        """The packed training and validation sets (packed on first use)."""
+        from .dataset import build_cache
+
+        root = Path(self.cfg.cache_dir)
+        return build_cache(Path(self.cfg.train_set), root / Path(self.cfg.train_set).name), build_cache(Path(self.cfg.val_set), root / Path(self.cfg.val_set).name)
+
+    def _optimizer(self):
+        import torch
+
+        return torch.optim.AdamW(self.net.parameters(), lr=self.cfg.lr, weight_decay=self.cfg.weight_decay)
+
     def batches(self):
         import torch
         from torch.utils.data import DataLoader
@@ -135,8 +147,8 @@ def load_config(path: Path | None, **overrides) -> TrainConfig:
 
 
 class _Log:
-    def __init__(self, path: Path, progress: bool):
-        self.path, self.progress = path, progress
+    def __init__(self, path: Path):
+        self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
         self.file = path.open("a")
 
@@ -182,7 +194,7 @@ def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
-    log = _Log(out / "log.jsonl", progress)
+    log = _Log(out / "log.jsonl")
     job = Job(cfg)
     provenance = {"command": command, "config": asdict(cfg), "commit": _git_commit(), "torch": str(torch.__version__)}
     if cfg.init:

@@ -9,13 +9,11 @@ Losses, per layer (body, profile):
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 from torch.nn import functional as F
 
-from .dataset import SegmentationData, build_cache
+from .dataset import SegmentationData
 from .geonet import OFFSET_SCALE, GeoNet, GeoNetConfig
 from .instances import group_layer
 from .masks import MaskClass
@@ -86,11 +84,9 @@ class GeoNetJob(Job):
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
         self.net_cfg = GeoNetConfig.from_dict(cfg.net)
-        cache = Path(cfg.cache_dir)
-        self.train_cache = build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name)
-        self.val_cache = build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name)
+        self.train_cache, self.val_cache = self._caches()
         self.net = GeoNet(self.net_cfg)
-        self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.optimizer = self._optimizer()
         self.data = SegmentationData(self.train_cache, crop=cfg.crop, sigma=self.net_cfg.center_sigma, seed=cfg.seed)
 
     def step(self, batch: dict) -> dict[str, float]:

@@ -123,15 +123,13 @@ class TrajectoryJob(Job):
     FORMAT = FORMAT
 
     def __init__(self, cfg):
-        from .dataset import build_cache
-
         self.cfg = cfg
         self.net_cfg = LeNetConfig.from_dict(cfg.net)
-        cache = Path(cfg.cache_dir)
-        self.data = _Bodies(build_cache(Path(cfg.train_set), cache / Path(cfg.train_set).name), cfg.seed, True)
-        self.val = _Bodies(build_cache(Path(cfg.val_set), cache / Path(cfg.val_set).name), cfg.seed, False)
+        train, val = self._caches()
+        self.data = _Bodies(train, cfg.seed, True)
+        self.val = _Bodies(val, cfg.seed, False)
         self.net = LeNet(self.net_cfg)
-        self.optimizer = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.optimizer = self._optimizer()
         labels = np.array([self.data.cache["curved"][i][k] for i, k in self.data.items], np.float32)
         # Curved bodies are the minority; weigh them up to balance the loss.
         self.pos_weight = torch.tensor(float((1 - labels.mean()) / max(labels.mean(), 1e-3)))
