@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shell", type=float, default=None, metavar="MM", help="with --print: hollow the print with this wall (default solid)")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
     cam = p.add_mutually_exclusive_group()
-    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known")
+    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known (default: the photo's EXIF 35 mm equivalent, else estimated)")
     cam.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees, if known")
     p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of the model in mm (default 100)")
     _common(p)
@@ -337,7 +337,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
-    _say(args, f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {'estimated' if report.focal_estimated else 'given'}; {stages})")
+    _say(args, f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {report.focal_from}; {stages})")
     return ExitCode.OK
 
 

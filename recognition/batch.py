@@ -283,7 +283,7 @@ def process_photo(job: Job, out: str, options: RunOptions, attempt: int = 1) -> 
                 raise BadInputError("", NO_RECOGNITION) from err
             result = run_photo(Path(job.photo), folder, focal_px=options.focal_px, fov_deg=options.fov_deg, size_mm=options.size_mm)
         parts = len(result.graph.parts)
-        focal = f"focal {result.focal_px:.0f} px {'estimated' if result.focal_estimated else 'given'}"
+        focal = f"focal {result.focal_px:.0f} px {result.focal_from}"
         warns = list(result.warnings)
         record.update(status=Status.OK.value, message=f"{parts} part(s), {focal}" + (f", {len(warns)} warning(s)" if warns else ""), parts=parts, warnings=warns)
     except NothingFoundError as err:

@@ -13,6 +13,7 @@ be skipped (a tiny speck, an empty profile) become warnings returned with the ma
 from __future__ import annotations
 
 import json
+import math
 import re
 import struct
 from warnings import catch_warnings, simplefilter
@@ -24,7 +25,7 @@ import numpy as np
 
 from autosweep_cad.errors import BadInputError
 
-__all__ = ["MaskClass", "Instance", "MaskSet", "MaskError", "read_masks", "write_masks", "load_photo"]
+__all__ = ["MaskClass", "Instance", "MaskSet", "MaskError", "read_masks", "write_masks", "load_photo", "exif_focal_px"]
 
 _NAME = re.compile(r"^(cylinder_body|cylinder_profile|cuboid_body|cuboid_profile)_(\d{1,4})\.png$")
 #: Components smaller than this share of the image are specks and are dropped.
@@ -178,6 +179,35 @@ def load_photo(path: Path) -> np.ndarray:
     if min(rgb.shape[:2]) < 16:
         raise BadInputError(str(path), f"{rgb.shape[1]}x{rgb.shape[0]} is too small (at least 16 px a side)")
     return rgb
+
+
+#: The diagonal of a 35 mm film frame (36 x 24 mm), on which EXIF's 35 mm-equivalent
+#: focal length is defined.
+FILM_DIAGONAL_MM = math.hypot(36.0, 24.0)
+
+
+def exif_focal_px(path: Path) -> float | None:
+    """The photo's focal length in pixels from its EXIF ``FocalLengthIn35mmFilm``, or None.
+
+    The 35 mm equivalent is defined on the frame's diagonal, so it survives resizing and
+    cropping to another aspect only approximately, and rotation exactly. Phones and most
+    cameras write it; screenshots, renders and edited files usually do not.
+    """
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            f35 = im.getexif().get_ifd(0x8769).get(41989)
+            w, h = im.size
+    except (OSError, ValueError, SyntaxError):
+        return None
+    try:
+        f35 = float(f35)
+    except (TypeError, ValueError):
+        return None
+    if not (math.isfinite(f35) and 4.0 <= f35 <= 2000.0):  # absent (0) or absurd
+        return None
+    return f35 * math.hypot(w, h) / FILM_DIAGONAL_MM
 
 
 def _read_png_mask(path: Path) -> np.ndarray:

@@ -7,9 +7,9 @@
 5. Profile-less bodies (handles) are lifted onto their parent's axis plane; elongated
    ones with nothing to attach to are modeled as seen from the side.
 
-The focal length, when not given, is searched over the field of view: the model is
-fitted for each candidate and the one whose silhouette best matches the body masks wins
-(a rectangle's vanishing points give it directly when they are finite). The result is
+The focal length, when not given, comes from a rectangle's vanishing points where they
+are finite, and is otherwise a typical camera's (:func:`estimate_focal` says why). The
+result is
 placed in the part graph's world frame: Z along the first body's outward profile normal
 (up for an object seen from above its top), base on the XY plane, scaled so the largest
 dimension is ``size_mm``.
@@ -48,19 +48,21 @@ from .profile_fit import (
     Rect3D,
     circle_candidates,
     fit_ellipse,
+    fit_box,
     fit_quad,
     focal_from_quad,
     rectangle_from_quad,
 )
-from .sweep import SweptAxis, mask_run, section_points, sweep_axis
+from .sweep import FRAMES, SweptAxis, mask_run, section_points, sweep_axis
 
 __all__ = ["ModelingResult", "model_from_masks", "DEFAULT_SIZE_MM", "FOV_RANGE_DEG", "NothingFoundError"]
 
 DEFAULT_SIZE_MM = 100.0
+#: A focal length from a rectangle's vanishing points is believed within this vertical FoV.
 FOV_RANGE_DEG = (20.0, 80.0)
-FOV_STEPS = 9
-#: Masks are searched for the focal length at this resolution (long side, pixels).
-SEARCH_PX = 128
+#: Focal length over the image's long side when the image cannot tell it: COLMAP's default
+#: for unknown intrinsics (a long-side FoV of 45 degrees).
+DEFAULT_FOCAL_PER_SIDE = 1.2
 TRAJECTORY_POINTS = 24
 #: Masks are fitted at this resolution (long side, pixels) at most; the 3D result is the
 #: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
@@ -85,6 +87,12 @@ class ModelingResult:
     focal_estimated: bool
     warnings: tuple[str, ...]
     seconds: dict = field(default_factory=dict)
+    #: Where the focal length came from: "estimated", "given", or "EXIF" (set by the run).
+    focal_from: str = ""
+
+    def __post_init__(self):
+        if not self.focal_from:
+            object.__setattr__(self, "focal_from", "estimated" if self.focal_estimated else "given")
 
 
 # ----------------------------------------------------------------------------- one body
@@ -140,12 +148,18 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     (None: no classifier; the skeleton's shape and the silhouette decide).
     """
     cyl = body.cls.is_cylinder
+    box_len = None  # a straight box's length, when the box fit made one
     if cyl:
         circle, a = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
         start, size0, half, normal = circle.centre, circle.radius, None, circle.normal
         prof: Circle3D | Rect3D = circle
     else:
-        rect = rectangle_from_quad(fit_quad(profile.mask, profile.source), k)
+        quad = fit_quad(profile.mask, profile.source)
+        if p_curved is not None and p_curved > CURVED_UNSURE[1]:
+            # A bent bar's outline is no box; only the end face's quadrilateral tells.
+            rect = rectangle_from_quad(quad, k)
+        else:
+            rect, box_len, box_taper = fit_box(quad, profile.mask, union, k)
         normal = rect.normal
         a = -normal
         # Section half-sizes along (ref = rect.v, tangent x ref = rect.u): height, then width.
@@ -179,9 +193,16 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
     else:
         straight = axis_mod.follows_line(path2, start2, u2[1] - u2[0])
     kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
-    a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
-    ref_line = ref - (ref @ a_line) * a_line
-    ref_line /= np.linalg.norm(ref_line)
+    if box_len is not None:
+        # The box fit already placed the axis against the body's outline.
+        a_line, ref_line = a, ref
+    else:
+        a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
+        ref_line = ref - (ref @ a_line) * a_line
+        ref_line /= np.linalg.norm(ref_line)
+    if straight and box_len is not None:
+        swept = _box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
+        return _Fitted(body, kind, swept, ref_line, True, prof)
     if straight:
         return _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
@@ -310,6 +331,20 @@ def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
 
 
 
+def _box_sweep(union, k, start, a, ref, length, taper, rect: Rect3D) -> SweptAxis:
+    """A fitted box as a sweep: its sections scaled linearly to the fitted far end, or
+    fitted frame by frame to the mask (a block that bulges) when that explains the mask
+    better."""
+    axis3 = np.array([start, start + a * length])
+    held = SweptAxis(np.linspace(axis3[0], axis3[1], FRAMES), np.tile(a, (FRAMES, 1)), np.linspace(1.0, taper, FRAMES))
+    try:
+        tapered = sweep_axis(axis3, union, k, ref=ref, size0=1.0, half=(rect.height / 2, rect.width / 2))
+    except BadInputError:
+        return held
+    probe = [_Fitted(None, PartKind.CUBOID, sw, ref, True, rect) for sw in (held, tapered)]  # type: ignore[arg-type]
+    return tapered if _silhouette_iou(probe[1:], k, union) > _silhouette_iou(probe[:1], k, union) else held
+
+
 def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
     """A profile-less body: its skeleton lifted onto the parent's axis plane."""
     pc = parent.swept.centres
@@ -380,8 +415,36 @@ def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
 
 
+#: A profile-less cuboid body narrower than this (pixels) is too small to tell a box.
+BOX_SIDE_MIN_PX = 8
+
+
+def _fit_box_side(body: Instance, k: Intrinsics) -> _Fitted | None:
+    """A cuboid body with no visible profile (a book or a box whose top is at eye level):
+    a box whose top face is seen edge-on, as the body outline's upper rim, fitted to the
+    body like a box with a profile (:func:`recognition.profile_fit.fit_box`)."""
+    mask = body.mask
+    cols = np.flatnonzero(mask.any(axis=0))
+    if min(len(cols), int(mask.any(axis=1).sum())) < BOX_SIDE_MIN_PX:
+        return None
+    top = np.argmax(mask[:, cols], axis=0)
+    rim = np.zeros_like(mask)
+    for dy in range(2):  # a strip two pixels thick along the upper outline
+        rim[np.minimum(top + dy, mask.shape[0] - 1), cols] = True
+    rim &= mask
+    try:
+        quad = fit_quad(rim, body.source)
+        rect, length, taper = fit_box(quad, rim, mask, k)
+    except BadInputError:
+        return None
+    a, ref = -rect.normal, rect.v
+    start = rect.centre
+    return _Fitted(body, PartKind.CUBOID, _box_sweep(mask, k, start, a, ref, length, taper, rect), ref, True, rect)
+
+
 def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved: dict[str, float] | None = None) -> list[_Fitted]:
     fitted: dict[str, _Fitted] = {}
+    unions: dict[str, np.ndarray] = {}
     for body in masks.bodies:
         profs = labels.profiles_of[body.name]
         if not profs:
@@ -389,7 +452,7 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
         prof = max(profs, key=lambda p: p.area)
         if len(profs) > 1:
             warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest ({prof.name})")
-        union = body.mask | prof.mask
+        union = unions[body.name] = body.mask | prof.mask
         try:
             fitted[body.name] = _fit_body(body, prof, union, k, (curved or {}).get(body.name))
         except BadInputError as err:  # a degenerate profile: model the body without it
@@ -401,11 +464,14 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
         if parent is None:
             parent = _nearest_fitted(body, fitted, masks.height)
         if parent is None or parent not in fitted:
-            side = _fit_side_view(body, k) if body.cls.is_cylinder else None
+            if body.cls.is_cylinder:
+                side, how = _fit_side_view(body, k), "seen from the side (round sections)"
+            else:
+                side, how = _fit_box_side(body, k), "a box with its top edge-on"
             if side is None:
                 warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
             else:
-                warnings.append(f"{body.name}: no visible profile; modeled as seen from the side (round sections)")
+                warnings.append(f"{body.name}: no visible profile; modeled as {how}")
                 fitted[body.name] = side
             continue
         try:
@@ -417,7 +483,83 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
             warnings.append(f"{body.name}: too small to find an axis; skipped")
             continue
         fitted[body.name] = h
+    for name, f in fitted.items():
+        unions.setdefault(name, f.body.mask)
+    _place_by_contact(fitted, unions, k, masks.height)
     return list(fitted.values())
+
+
+#: Two parts touch where their masks come within this share of the image height.
+CONTACT_GAP = 0.02
+
+
+def _scaled_fit(f: _Fitted, s: float) -> _Fitted:
+    """The fitted part scaled by ``s`` about the camera centre: the same image, nearer or
+    farther (the one ambiguity of a single view)."""
+    sw = f.swept
+    prof = f.profile
+    if isinstance(prof, Circle3D):
+        prof = Circle3D(prof.centre * s, prof.normal, prof.radius * s)
+        sizes = sw.sizes * s  # a cylinder's sizes are radii
+    elif isinstance(prof, Rect3D):
+        prof = Rect3D(prof.centre * s, prof.u, prof.v, prof.width * s, prof.height * s)
+        sizes = sw.sizes  # a box's sizes are relative to its rectangle
+    else:
+        sizes = sw.sizes * s
+    return replace(f, swept=SweptAxis(sw.centres * s, sw.tangents, sizes), profile=prof)
+
+
+def _place_by_contact(fitted: dict[str, _Fitted], unions: dict[str, np.ndarray], k: Intrinsics, height: int) -> None:
+    """Put touching parts at a common depth (in place).
+
+    Every part with a profile is fitted with the profile at the same reference depth, so
+    stacked parts (a lamp's base and shade, with the stem between) come out at unrelated
+    scales. A part and its attached profile-less parts (handles, stems) form one rigid
+    group. Starting from the largest group, each group that touches a placed one in the
+    image is scaled about the camera centre so that its axis, where the two meet, lies at
+    the placed group's axis depth there. Groups that touch nothing keep their own depth.
+    """
+    from scipy.ndimage import binary_dilation
+
+    def root(n: str) -> str:
+        while fitted[n].parent is not None and fitted[n].parent in fitted:
+            n = fitted[n].parent
+        return n
+
+    groups: dict[str, list[str]] = {}
+    for n in fitted:
+        groups.setdefault(root(n), []).append(n)
+    if len(groups) < 2:
+        return
+    reach = max(1, int(round(CONTACT_GAP * height)))
+    mask = {g: np.logical_or.reduce([unions[n] for n in members]) for g, members in groups.items()}
+    grown = {g: binary_dilation(m, iterations=reach) for g, m in mask.items()}
+    order = sorted(groups, key=lambda g: -int(mask[g].sum()))
+    placed, todo = [order[0]], order[1:]
+    while todo:
+        best = None
+        for g in todo:
+            for p in placed:
+                touch = grown[p] & mask[g]
+                count = int(touch.sum())
+                if count and (best is None or count > best[2]):
+                    best = (g, p, count, touch)
+        if best is None:
+            return
+        g, p, _, touch = best
+        ys, xs = np.nonzero(touch)
+        at = np.array([xs.mean(), ys.mean()]) + 0.5
+
+        def depth_at(members: list[str]) -> float:
+            """Depth of the group's axis point that projects nearest the contact."""
+            centres = np.concatenate([fitted[n].swept.centres for n in members])
+            return float(centres[int(np.argmin(np.linalg.norm(k.project(centres) - at, axis=1))), 2])
+
+        s = depth_at(groups[p]) / depth_at(groups[g])
+        for n in groups[g]:
+            fitted[n] = _scaled_fit(fitted[n], s)
+        placed.append(g)
+        todo.remove(g)
 
 
 def _nearest_fitted(body: Instance, fitted: dict[str, _Fitted], height: int) -> str | None:
@@ -475,17 +617,23 @@ def _downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
     return MaskSet(w, h, inst, masks.warnings), w / masks.width
 
 
-def estimate_focal(masks: MaskSet, labels, cx: float, cy: float, curved: dict[str, float] | None = None) -> float:
-    """Focal length (pixels, at the masks' resolution) that best explains the masks.
+def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
+    """Focal length (pixels, at the masks' resolution) for masks with no camera given.
 
-    A rectangle's orthogonal vanishing directions give it directly; otherwise it is the
-    field of view whose fitted model's silhouette best matches the masks. Two other cues
-    were tried and dropped (docs/modeling.md): a profile and its body's far rim as two
-    parallel circles (the rim is half an ellipse and fits too loosely), and the paper's
-    E_f, the projected normal against the image axis (flat, so unobservable, for objects
-    near the image centre: flat on 16 of 16 test scenes).
+    A rectangle's orthogonal vanishing directions fix it where there is one. Otherwise it
+    is COLMAP's default for a camera with unknown intrinsics, 1.2 x the image's long side
+    (a long-side FoV of 45 degrees), because nothing else measured here does better:
+
+    - the FoV whose fitted model best matches the masks' silhouette (what this did
+      before, at 17 fits per photo): over 20-80 degrees the silhouette IoU changes, by
+      0.075 in the median scene, but not in step with the truth. Its best FoV has a
+      median focal error of 43% where this default has 25%, on the 58 benchmark scenes
+      without a rectangle (``python bench/bench_focal_cue.py``);
+    - a profile and its body's far rim as two parallel circles (the rim is half an
+      ellipse and fits too loosely), and the paper's E_f, the projected normal against the
+      body's image axis (flat, so unobservable, for objects near the image centre: flat on
+      16 of 16 test scenes); see docs/modeling.md.
     """
-    # Rectangles first: orthogonal vanishing directions fix f directly.
     rect_f = []
     for body in masks.bodies:
         for p in labels.profiles_of[body.name]:
@@ -500,42 +648,7 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float, curved: dict[st
                         rect_f.append(f)
     if rect_f:
         return float(np.median(rect_f))
-    small, scale = _downsample(masks, SEARCH_PX)
-    small_labels = label_instances(small)
-    target = np.zeros((small.height, small.width), dtype=bool)
-    for b in small.bodies:
-        target |= b.mask
-    for p in small.profiles:
-        target |= p.mask
-
-    def score(fov: float) -> float:
-        f = 0.5 * small.height / math.tan(math.radians(fov) / 2)
-        k = Intrinsics(f, small.width / 2, small.height / 2)
-        try:
-            fitted = _fit_all(small, small_labels, k, [], curved)
-        except (BadInputError, ValueError, np.linalg.LinAlgError):
-            return -1.0
-        return _silhouette_iou(fitted, k, target) if fitted else -1.0
-
-    grid = np.linspace(*FOV_RANGE_DEG, FOV_STEPS)
-    scores = [score(fv) for fv in grid]
-    best = int(np.argmax(scores))
-    # Golden-section refinement inside the best cell.
-    lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
-    g = (math.sqrt(5) - 1) / 2
-    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-    fa, fb = score(a), score(b)
-    for _ in range(4):
-        if fa > fb:
-            hi, b, fb = b, a, fa
-            a = hi - g * (hi - lo)
-            fa = score(a)
-        else:
-            lo, a, fa = a, b, fb
-            b = lo + g * (hi - lo)
-            fb = score(b)
-    fov = 0.5 * (lo + hi)
-    return 0.5 * masks.height / math.tan(math.radians(fov) / 2)
+    return DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
 
 
 # ----------------------------------------------------------------------------- world frame
@@ -623,6 +736,40 @@ def _scaled_profile(profile, factor: float):
     return Rectangle(profile.width * factor, profile.height * factor, profile.angle_deg)
 
 
+#: Where a fitted section is wider than its bend allows, it is thinned to this share of
+#: the bend's radius.
+BEND_CLEARANCE = 0.85
+
+
+def _thinned_at_bends(part: Part) -> Part | None:
+    """The part with its sections thinned where the axis bends tighter than they are wide.
+
+    Across a bend the mask is wider than the tube (the run across the projected axis cuts
+    the bend obliquely), so the fitted size is too large exactly where the check fails;
+    thinning it there keeps the fitted path, where smoothing the path would straighten
+    the whole part."""
+    from autosweep_cad.build import sweep_path
+
+    try:
+        path = sweep_path(part)
+    except (PartGraphError, ValueError):
+        return None
+    s = path.samples
+    half = part.profile.half_extent_in_plane()
+    frac = s.arclength / max(float(s.arclength[-1]), 1e-12)
+    m = len(part.scales)
+    scales = np.array(part.scales, dtype=float)
+    for i in range(m):
+        # The tightest bend within a frame's reach of this frame.
+        near = np.abs(frac - i / (m - 1)) <= 1.0 / (m - 1)
+        curv = float(s.curvature[near].max()) if near.any() else 0.0
+        if curv > 0:
+            scales[i] = min(scales[i], BEND_CLEARANCE / (curv * half))
+    if np.allclose(scales, part.scales):
+        return None
+    return replace(part, profile=_scaled_profile(part.profile, float(scales[0] / part.scales[0])), scales=tuple(float(v) for v in scales / scales[0]))
+
+
 def _sweepable(part: Part, centres: np.ndarray) -> Part:
     """The part itself if its sweep is valid, else the first smoother trajectory that is
     (a kinked skeleton bends tighter than the tube around it), else a straight one."""
@@ -637,6 +784,9 @@ def _sweepable(part: Part, centres: np.ndarray) -> Part:
 
     if part.trajectory.curve is CurveKind.LINE or ok(part):
         return part
+    thinned = _thinned_at_bends(part)
+    if thinned is not None and ok(thinned):
+        return thinned
     normal = np.asarray(part.trajectory.plane.normal)
     origin = np.asarray(part.trajectory.plane.origin)
     for sigma, n, trim in SMOOTHING_LADDER:
@@ -686,7 +836,8 @@ def model_from_masks(
     if classifier is not None:
         profiles = masks.union(masks.profiles)
         curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
-    f = estimate_focal(masks, labels, cx, cy, curved) if estimated else float(focal_px) * work_scale
+    t_classify = time.perf_counter()
+    f = estimate_focal(masks, labels, cx, cy) if estimated else float(focal_px) * work_scale
     t2 = time.perf_counter()
     k = Intrinsics(f, cx, cy)
     fitted = _fit_all(masks, labels, k, warnings, curved)
@@ -697,5 +848,5 @@ def model_from_masks(
     f = f / work_scale
     graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name)
     t4 = time.perf_counter()
-    seconds = {"labelling": t1 - t0, "focal": t2 - t1, "fit": t3 - t2, "graph": t4 - t3}
+    seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2, "graph": t4 - t3}
     return ModelingResult(graph, f, estimated, tuple(warnings), seconds)

@@ -17,6 +17,9 @@ about the camera centre, so every profile is placed with its centre at depth
   points give the rectangle's edge directions (and, when both are finite, the focal
   length, since the directions must be orthogonal); the corners are the rays' hits on the
   plane, snapped to a true rectangle.
+* **Box**: when the rectangle caps a straight cuboid body, :func:`fit_box` fits the
+  rectangle, the box's length and its taper together to the outlines of the face and the
+  whole body (a small or edge-on face's vanishing points are noise).
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ __all__ = [
     "fit_quad",
     "rectangle_from_quad",
     "focal_from_quad",
+    "fit_box",
+    "rect_corners",
     "mask_outline",
 ]
 
@@ -278,3 +283,226 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
     if n @ centre > 0:  # face the camera: swap so u x v points at it
         u, v, width, height = v, u, height, width
     return Rect3D(centre, u, v, float(width), float(height))
+
+
+# ----------------------------------------------------------------------------- boxes
+
+#: The box fit works on the masks at this resolution at most (long side of their crop).
+BOX_FIT_PX = 128
+#: Rotation (3), centre shift in the image (2), log width, height, length, far-end taper.
+N_PARAMS = 9
+#: A box fit costing less (1 - IoU, face plus body) is not tried from a second start.
+GOOD_BOX_COST = 0.15
+#: At most this many of the best-scoring starts are fitted.
+BOX_STARTS = 3
+
+
+def _rotation(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: the rotation by angle |w| about w."""
+    t = float(np.linalg.norm(w))
+    if t < 1e-12:
+        return np.eye(3)
+    x, y, z = w / t
+    kx = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return np.eye(3) + math.sin(t) * kx + (1 - math.cos(t)) * kx @ kx
+
+
+def _rect_is_sane(rect: Rect3D, quad: np.ndarray, k: Intrinsics) -> bool:
+    """A rectangle from vanishing points is garbage when the quadrilateral is tiny or seen
+    edge-on: behind the camera, a needle, or not projecting back onto its quadrilateral."""
+    if not (np.all(np.isfinite(rect.centre)) and rect.centre[2] > 0 and min(rect.width, rect.height) > 0):
+        return False
+    if max(rect.width, rect.height) > 30 * min(rect.width, rect.height):
+        return False
+    corners = rect_corners(rect)
+    if np.any(corners[:, 2] <= 0):
+        return False
+    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+    err = np.min([np.abs(k.project(np.roll(corners, s, axis=0)) - quad).max() for s in range(4)])
+    return bool(err < 0.35 * side)
+
+
+def rect_corners(rect: Rect3D) -> np.ndarray:
+    """The four corners (4, 3), counter-clockwise about the normal."""
+    hu, hv = 0.5 * rect.width * rect.u, 0.5 * rect.height * rect.v
+    return rect.centre + np.array([-hu - hv, hu - hv, hu + hv, -hu + hv])
+
+
+def _outline_residuals(poly: np.ndarray, outline: np.ndarray, dist: np.ndarray, n_samples: int = 32) -> np.ndarray:
+    """Two-sided distances (pixels) between a closed polygon and a mask's outline: the
+    outline's distance transform (``dist``, sampled at half pixels) read along the
+    polygon, and each outline point's distance to the polygon. Smooth in the polygon's
+    corners, unlike an IoU."""
+    seg_a = poly
+    d = np.concatenate([poly[1:], poly[:1]]) - poly
+    lengths = np.sqrt((d * d).sum(1))
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    t = np.arange(n_samples) * (cum[-1] / n_samples)
+    j = np.minimum(np.searchsorted(cum, t, side="right") - 1, len(poly) - 1)
+    frac = (t - cum[j]) / np.maximum(lengths[j], 1e-12)
+    on_poly = seg_a[j] + frac[:, None] * d[j]
+    h, w = dist.shape
+    x = np.clip(2 * on_poly[:, 0], 0, w - 1.001)  # ``dist`` is sampled at half pixels
+    y = np.clip(2 * on_poly[:, 1], 0, h - 1.001)
+    xi, yi = x.astype(int), y.astype(int)
+    fx, fy = x - xi, y - yi
+    fwd = (dist[yi, xi] * (1 - fx) + dist[yi, xi + 1] * fx) * (1 - fy) + (dist[yi + 1, xi] * (1 - fx) + dist[yi + 1, xi + 1] * fx) * fy
+    wv = outline[:, None, :] - seg_a[None]
+    tt = np.clip((wv * d[None]).sum(-1) / np.maximum(lengths * lengths, 1e-12)[None], 0, 1)
+    gap = wv - tt[..., None] * d[None]
+    bwd = np.sqrt((gap * gap).sum(-1).min(axis=1))
+    return np.concatenate([fwd / math.sqrt(len(fwd)), bwd / math.sqrt(len(bwd))])
+
+
+def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrinsics, depth: float = REFERENCE_DEPTH) -> tuple[Rect3D, float, float]:
+    """A straight, possibly tapered box whose end face is the profile.
+
+    The vanishing points of a small or nearly edge-on quadrilateral are noise, and they
+    ignore the body entirely. A box's outline (a frustum's too) is the convex hull of its
+    eight projected corners, so the rectangle's pose and size, the box's length and its
+    far end's scale are fitted together (9 parameters) so that the projected end face
+    outlines the profile mask and the projected box outlines the body. The fit is least
+    squares on two-sided outline distances, which are smooth where an IoU is a staircase;
+    the starts are chosen, and the result judged, by (1 - IoU) of face and box. The
+    centre's depth stays fixed (a single view fixes scale only up to the camera centre),
+    and the body runs from the face away from the camera (along -normal).
+
+    Starts: the vanishing-point rectangle where it is sane, and rectangles tilted 15-75
+    degrees from the view ray towards the body, each at three turns about its normal.
+    Returns the rectangle, the box's length (same units) and the far end's scale.
+    """
+    import cv2
+    ys, xs = np.nonzero(union | profile)
+    if len(xs) < 8:
+        raise BadInputError("profile", "body too small to fit a box")
+    pad = 4
+    x0, y0 = max(int(xs.min()) - pad, 0), max(int(ys.min()) - pad, 0)
+    x1, y1 = min(int(xs.max()) + pad + 1, union.shape[1]), min(int(ys.max()) + pad + 1, union.shape[0])
+    s = min(1.0, BOX_FIT_PX / max(x1 - x0, y1 - y0))
+    cw, ch = max(int(round((x1 - x0) * s)), 1), max(int(round((y1 - y0) * s)), 1)
+    prof_c = cv2.resize(profile[y0:y1, x0:x1].astype(np.uint8), (cw, ch), interpolation=cv2.INTER_AREA) > 0
+    body_c = cv2.resize((union | profile)[y0:y1, x0:x1].astype(np.uint8), (cw, ch), interpolation=cv2.INTER_AREA) > 0
+    n_prof, n_body = max(int(prof_c.sum()), 1), max(int(body_c.sum()), 1)
+
+    def to_crop(px: np.ndarray) -> np.ndarray:
+        return np.round(((px - [x0, y0]) * s) * 4).astype(np.int32)  # 2 fractional bits
+
+    canvas = np.zeros((ch, cw), np.uint8)
+
+    def iou(poly: np.ndarray, target: np.ndarray, n_target: int) -> float:
+        canvas[:] = 0
+        cv2.fillConvexPoly(canvas, poly, 1, lineType=cv2.LINE_8, shift=2)
+        filled = canvas.view(bool)
+        inter = int(np.count_nonzero(filled & target))
+        return inter / max(int(np.count_nonzero(filled)) + n_target - inter, 1)
+
+    def box(x: np.ndarray, r0: np.ndarray, c2: np.ndarray, z: float, w0: float, h0: float, l0: float):
+        r = _rotation(x[:3]) @ r0
+        c = k.ray((c2 + x[3:5])[None])[0] * z
+        u, v, n = r[:, 0], r[:, 1], r[:, 2]  # r0's columns are u, v and u x v
+        w, h, length = w0 * math.exp(x[5]), h0 * math.exp(x[6]), l0 * math.exp(x[7])
+        return c, u, v, n, w, h, length, math.exp(x[8])
+
+    def corners(x, *args) -> np.ndarray | None:
+        """The box's eight corners in crop pixels (end face first), or None if invalid."""
+        c, u, v, n, w, h, length, taper = box(x, *args)
+        corner = np.array([-u * w - v * h, u * w - v * h, u * w + v * h, -u * w + v * h]) * 0.5
+        pts = np.vstack([c + corner, c - n * length + taper * corner])
+        if np.any(pts[:, 2] <= 1e-6 * z0) or n @ c > 0:
+            return None
+        return (k.project(pts) - [x0, y0]) * s
+
+    def cost(x, *args) -> float:
+        p = corners(x, *args)
+        if p is None:
+            return 4.0
+        q = np.round(p * 4).astype(np.int32)  # 2 fractional bits
+        return (1 - iou(q[:4], prof_c, n_prof)) + (1 - iou(cv2.convexHull(q), body_c, n_body))
+
+    from scipy.ndimage import distance_transform_edt
+
+    def outline_and_dist(m: np.ndarray):
+        """The mask's boundary as the cracks between inside and outside pixels (where a
+        filled polygon's edge lies, half a pixel out from the boundary pixels' centres),
+        and the distance to it, sampled at half pixels."""
+        mp = np.pad(m, 1)
+        yh, xh = np.nonzero(mp[:, 1:] != mp[:, :-1])  # crack right of column xh - 1
+        yv, xv = np.nonzero(mp[1:, :] != mp[:-1, :])
+        line = np.vstack([np.column_stack([xh, yh - 0.5]), np.column_stack([xv - 0.5, yv])])
+        edge = np.ones((2 * ch + 1, 2 * cw + 1), bool)
+        xi = np.clip(np.round(2 * line[:, 0]).astype(int), 0, 2 * cw)
+        yi = np.clip(np.round(2 * line[:, 1]).astype(int), 0, 2 * ch)
+        edge[yi, xi] = False
+        if len(line) > 64:
+            line = line[np.linspace(0, len(line) - 1, 64).astype(int)]
+        return line, 0.5 * distance_transform_edt(edge)
+
+    prof_line, prof_dist = outline_and_dist(prof_c)
+    body_line, body_dist = outline_and_dist(body_c)
+
+    def area(poly: np.ndarray) -> float:
+        x, y = poly[:, 0], poly[:, 1]
+        return 0.5 * abs(float(x[:-1] @ y[1:] - y[:-1] @ x[1:] + x[-1] * y[0] - y[-1] * x[0]))
+
+    # Outline distances cannot tell a thin sliver's thickness (both edges are near either
+    # way); the area can: the difference over the perimeter is the mean offset in pixels.
+    prof_area, prof_perim = float(prof_c.sum()), max(float(len(mask_outline(prof_c))), 1.0)
+    body_area, body_perim = float(body_c.sum()), max(float(len(mask_outline(body_c))), 1.0)
+
+    def residuals(x, *args) -> np.ndarray:
+        p = corners(x, *args)
+        if p is None:  # behind the camera or seen from behind: far off, but finite
+            return np.full(2 * 32 + len(prof_line) + len(body_line) + 2, 1e3)
+        hull = cv2.convexHull(p.astype(np.float32))[:, 0, :].astype(float)
+        areas = [(area(p[:4]) - prof_area) / prof_perim, (area(hull) - body_area) / body_perim]
+        return np.concatenate([_outline_residuals(p[:4], prof_line, prof_dist), _outline_residuals(hull, body_line, body_dist), areas])
+
+    # Starts.
+    c2 = quad.mean(axis=0)
+    z0 = depth
+    ray_c = k.ray(c2[None])[0]
+    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 2.0)
+    byx, bxx = np.nonzero(union & ~profile)
+    to_body = (np.array([bxx.mean(), byx.mean()]) + 0.5 - c2) if len(bxx) else np.array([0.0, 1.0])
+    if np.linalg.norm(to_body) < 1e-9:
+        to_body = np.array([0.0, 1.0])
+    to_body /= np.linalg.norm(to_body)
+    length0 = float(np.linalg.norm(np.array([bxx.mean(), byx.mean()]) - c2)) * 2 * z0 / k.f if len(bxx) else side * z0 / k.f
+    starts = []
+    try:
+        rect0 = rectangle_from_quad(quad, k, depth)
+    except BadInputError:  # a degenerate quadrilateral: the tilted starts below remain
+        rect0 = None
+    if rect0 is not None and _rect_is_sane(rect0, quad, k):
+        starts.append((np.column_stack([rect0.u, rect0.v, rect0.normal]), rect0.width, rect0.height))
+    view = -ray_c / np.linalg.norm(ray_c)  # towards the camera
+    # In 3D, the image direction towards the body at the profile's depth.
+    down = k.ray((c2 + to_body)[None])[0] * z0 - ray_c * z0
+    down -= (down @ view) * view
+    down /= max(np.linalg.norm(down), 1e-12)
+    width0 = side * z0 / k.f
+    for tilt in (15.0, 35.0, 55.0, 75.0):
+        t = math.radians(tilt)
+        n = math.cos(t) * view - math.sin(t) * down  # leaning away from the body: -n runs into it
+        u = np.cross(n, down)
+        u /= np.linalg.norm(u)
+        for spin in (0.0, 30.0, 60.0):  # the face's edges turned about its normal
+            r = _rotation(n * math.radians(spin)) @ np.column_stack([u, np.cross(n, u), n])
+            starts.append((r, width0, width0 * 0.5))
+    scored = []
+    for r0, w0, h0 in starts:
+        args = (r0, c2, z0, max(w0, 1e-6), max(h0, 1e-6), max(length0, 1e-6))
+        scored.append((cost(np.zeros(N_PARAMS), *args), args))
+    scored.sort(key=lambda t: t[0])
+    best_x, best_args, best_cost = np.zeros(N_PARAMS), scored[0][1], scored[0][0]
+    from scipy.optimize import least_squares
+
+    for i, (_, args) in enumerate(scored[:BOX_STARTS]):
+        if i and best_cost < GOOD_BOX_COST:
+            break
+        res = least_squares(residuals, np.zeros(N_PARAMS), args=args, method="trf", diff_step=1e-3, max_nfev=40, ftol=1e-3, xtol=1e-3, x_scale=np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1]))
+        c_fit = cost(res.x, *args)
+        if c_fit < best_cost:
+            best_x, best_args, best_cost = res.x, args, c_fit
+    c, u, v, _, w, h, length, taper = box(best_x, *best_args)
+    return Rect3D(c, u, v, float(w), float(h)), float(length), float(taper)

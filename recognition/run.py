@@ -19,7 +19,7 @@ import numpy as np
 from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.staging import check_output_dir, staged_dir
 
-from .masks import MaskError, MaskSet, load_photo, read_masks, write_masks
+from .masks import MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
 from .modeling import ModelingResult, model_from_masks
 
 __all__ = ["run_photo", "run_with_masks", "segmenter", "trajectory_classifier"]
@@ -41,10 +41,14 @@ def trajectory_classifier():
     return TrajectoryClassifier()
 
 
-def _focal(image: np.ndarray, focal_px: float | None, fov_deg: float | None) -> float | None:
+def _focal(image: np.ndarray, photo: Path, focal_px: float | None, fov_deg: float | None) -> float | None:
+    """The focal length the user gave (``--focal-px``, ``--fov``), else the photo's EXIF
+    35 mm equivalent, else None (estimated from the masks)."""
     if fov_deg is not None:
         return 0.5 * image.shape[0] / math.tan(math.radians(fov_deg) / 2)
-    return focal_px
+    if focal_px is not None:
+        return focal_px
+    return exif_focal_px(photo)
 
 
 def _name(photo: Path) -> str:
@@ -52,7 +56,7 @@ def _name(photo: Path) -> str:
     return stem if stem.isidentifier() else "model"
 
 
-def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, size_mm, scores: dict | None, seconds: dict, print_options=None) -> ModelingResult:
+def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, fov_deg, size_mm, scores: dict | None, seconds: dict, print_options=None) -> ModelingResult:
     from PIL import Image
 
     from autosweep_cad.build import build_model
@@ -60,7 +64,10 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
 
     from .preview import overlay
 
-    result = model_from_masks(mask_set, focal_px=focal_px, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
+    focal = _focal(image, photo, focal_px, fov_deg)
+    result = model_from_masks(mask_set, focal_px=focal, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
+    if focal is not None and focal_px is None and fov_deg is None:
+        result = replace(result, focal_from="EXIF")
     t2 = time.perf_counter()
     model = build_model(result.graph)
     t3 = time.perf_counter()
@@ -105,7 +112,7 @@ def run_with_masks(
     if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
         raise MaskError(str(masks), f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}")
     seconds = {"read": time.perf_counter() - t0}
-    return _model_and_write(image, mask_set, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=None, seconds=seconds, print_options=print_options)
+    return _model_and_write(image, mask_set, photo, out, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm, scores=None, seconds=seconds, print_options=print_options)
 
 
 def run_photo(
@@ -132,5 +139,5 @@ def run_photo(
     except NothingFoundError as err:
         raise NothingFoundError(str(photo), err.what) from None
     seconds = {"read": t1 - t0, **seg.seconds}
-    result = _model_and_write(image, seg.masks, photo, out, focal_px=_focal(image, focal_px, fov_deg), size_mm=size_mm, scores=seg.scores, seconds=seconds, print_options=print_options)
+    result = _model_and_write(image, seg.masks, photo, out, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm, scores=seg.scores, seconds=seconds, print_options=print_options)
     return replace(result, warnings=(*seg.masks.warnings, *result.warnings))

@@ -210,3 +210,139 @@ def test_no_modelable_body_is_nothing_found(tmp_path, capsys):
     code, _, err = _run(["run", photo, "--masks", tmp_path / "m", "-o", tmp_path / "out"], capsys)
     assert code == 3 and "no part could be modeled" in err
     assert not (tmp_path / "out").exists()
+
+
+def _box_masks(r: np.ndarray, size: tuple[float, float, float], taper: float, k, shape=(256, 256)):
+    """Masks of a box drawn by hand: end face (profile) and box outline, from its pose."""
+    import cv2
+
+    w, h, length = size
+    u, v, n = r[:, 0], r[:, 1], r[:, 2]
+    c = np.array([0.0, 0.0, 1000.0])
+    corner = np.array([-u * w - v * h, u * w - v * h, u * w + v * h, -u * w + v * h]) * 0.5
+    pts = k.project(np.vstack([c + corner, c - n * length + taper * corner]))
+    prof = np.zeros(shape, np.uint8)
+    body = np.zeros(shape, np.uint8)
+    cv2.fillConvexPoly(prof, np.round(pts[:4] * 16).astype(np.int32), 1, shift=4)
+    cv2.fillConvexPoly(body, np.round(cv2.convexHull(pts.astype(np.float32))[:, 0] * 16).astype(np.int32), 1, shift=4)
+    return prof.astype(bool), body.astype(bool) | prof.astype(bool)
+
+
+def _tilted(tilt_deg: float, spin_deg: float) -> np.ndarray:
+    """A face normal tilted from the view ray towards the image's up (the body below)."""
+    from recognition.profile_fit import _rotation
+
+    r = _rotation(np.array([1.0, 0, 0]) * math.radians(90 - tilt_deg))  # normal from -z towards -y
+    base = r @ np.column_stack([[1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])
+    spin = _rotation(base[:, 2] * math.radians(spin_deg))
+    out = spin @ base
+    # Right-handed u, v, n with n facing the camera.
+    out[:, 1] = np.cross(out[:, 2], out[:, 0])
+    return out
+
+
+@pytest.mark.parametrize(("tilt", "spin", "taper"), [(40, 20, 1.0), (12, 10, 1.0), (35, 20, 1.6), (50, 10, 0.6)])
+def test_box_fit_recovers_the_box(tilt, spin, taper):
+    # A small, nearly edge-on or tapered end face defeats its vanishing points; the box
+    # fit must still find the face's pose from the body's outline.
+    from recognition.profile_fit import Intrinsics, fit_box, fit_quad
+
+    k = Intrinsics(300.0, 128.0, 128.0)
+    r = _tilted(tilt, spin)
+    size = (120.0, 80.0, 200.0)
+    prof, body = _box_masks(r, size, taper, k)
+    rect, length, got_taper = fit_box(fit_quad(prof, "profile"), prof, body, k)
+    angle = math.degrees(math.acos(np.clip(abs(rect.normal @ r[:, 2]), -1, 1)))
+    assert angle < 6.0
+    assert got_taper == pytest.approx(taper, rel=0.08)
+    dims = sorted([rect.width, rect.height])
+    assert dims[1] / dims[0] == pytest.approx(120 / 80, rel=0.12)
+    assert length / dims[1] == pytest.approx(200 / 120, rel=0.15)
+
+
+def test_tight_bends_are_thinned_not_straightened():
+    # A hook whose fitted sections are too fat for its bend: the sweep keeps its path and
+    # is thinned where it bends, instead of being smoothed into a straighter part.
+    from autosweep_cad.build import check_sweep
+    from autosweep_cad.errors import PartGraphError
+    from autosweep_cad.graph import Circle, CurveKind, Part, PartKind, Trajectory, TrajectoryPlane
+    from recognition.modeling import _sweepable
+
+    t = np.linspace(0, math.pi, 24)
+    centres = np.column_stack([20 * np.cos(t), np.zeros_like(t), 40 + 20 * np.sin(t)])
+    centres = np.vstack([np.column_stack([np.full(8, 20.0), np.zeros(8), np.linspace(0, 38, 8)]), centres])
+    part = Part(
+        name="hook",
+        kind=PartKind.CYLINDER,
+        profile=Circle(8.0),
+        trajectory=Trajectory(CurveKind.SPLINE, TrajectoryPlane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)), tuple(tuple(p) for p in centres)),
+        scales=tuple(np.concatenate([np.ones(16), np.full(16, 3.0)])),
+    )
+    with pytest.raises(PartGraphError):
+        check_sweep(part)
+    fixed = _sweepable(part, centres)
+    check_sweep(fixed)
+    assert fixed.trajectory.points == part.trajectory.points
+    assert max(fixed.scales) < max(part.scales) and fixed.profile.radius == pytest.approx(8.0)
+
+
+def test_exif_focal_length_is_used(tmp_path):
+    # A phone photo's EXIF 35 mm equivalent fixes the camera: 26 mm on a 4000 x 3000
+    # frame is 26 / 43.27 x 5000 px; without the tag the focal is estimated.
+    from recognition.masks import exif_focal_px
+
+    im = Image.new("RGB", (400, 300), (128, 128, 128))
+    exif = Image.Exif()
+    exif.get_ifd(0x8769)[41989] = 26
+    im.save(tmp_path / "phone.jpg", exif=exif)
+    im.save(tmp_path / "plain.jpg")
+    assert exif_focal_px(tmp_path / "phone.jpg") == pytest.approx(26 / math.hypot(36, 24) * 500, rel=1e-6)
+    assert exif_focal_px(tmp_path / "plain.jpg") is None
+    # Through the run: the masks of a synthetic can, the photo tagged.
+    d = _scene(tmp_path, "can", 3)
+    photo = Image.open(d / "image.jpg")
+    photo.save(tmp_path / "can.jpg", exif=exif)
+    assert main(["run", str(tmp_path / "can.jpg"), "--masks", str(d / "masks"), "-o", str(tmp_path / "out"), "-q"]) == 0
+    want = 26 / math.hypot(36, 24) * math.hypot(*photo.size)
+    assert json.loads((tmp_path / "out" / "parts.json").read_text())["camera"]["fx"] == pytest.approx(want, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [1, 6])
+def test_stacked_parts_are_placed_at_one_depth(tmp_path, seed, monkeypatch):
+    # A lamp's base and shade are each fitted with their profile at the same reference
+    # depth; touching parts must be brought to a common depth, or the model's parts come
+    # out at unrelated scales (large 3D error although every silhouette fits).
+    import recognition.modeling as modeling
+    from recognition.evaluate import chamfer_error, surface_samples
+
+    d = _scene(tmp_path, "lamp", seed)
+    truth = load_graph(d / "parts.json")
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+
+    def error() -> float:
+        res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
+        assert len(res.graph.parts) == 3
+        return chamfer_error(res.graph, pts, np.random.default_rng(0))
+
+    placed = error()
+    monkeypatch.setattr(modeling, "_place_by_contact", lambda *a, **k: None)
+    apart = error()
+    assert placed < 0.02 and placed < 0.5 * apart
+
+
+@pytest.mark.parametrize(("tilt", "spin"), [(2, 20), (0, 35)])
+def test_box_without_profile_is_modeled(tmp_path, tilt, spin):
+    # A book standing with its top at eye level shows no profile: it is modeled as a box
+    # whose top is edge-on, with a warning, instead of being skipped. (A regression floor;
+    # some turns settle in a worse fit, about 0.88: the benchmark reports the spread.)
+    from recognition.profile_fit import Intrinsics
+
+    k = Intrinsics(300.0, 128.0, 128.0)
+    _, body = _box_masks(_tilted(tilt, spin), (120.0, 40.0, 200.0), 1.0, k)
+    (tmp_path / "m").mkdir()
+    Image.fromarray(body.astype(np.uint8) * 255).save(tmp_path / "m" / "cuboid_body_0.png")
+    res = model_from_masks(read_masks(tmp_path / "m"), focal_px=300.0)
+    assert [p.kind.value for p in res.graph.parts] == ["cuboid"]
+    assert any("no visible profile" in w for w in res.warnings)
+    assert _iou(model_silhouette(res.graph), body) >= 0.9
