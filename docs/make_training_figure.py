@@ -3,8 +3,9 @@
     python docs/make_training_figure.py
 
 The logs are the ``log.jsonl`` files of the runs that made the shipped weights (copied
-from ``runs/<name>/`` when the weights were published). GeoNet's two runs (geonet, then
-geonet_more from its last checkpoint) are drawn on one time axis.
+from ``runs/<name>/`` when the weights were published). GeoNet's runs (geonet, then
+geonet_more and geonet_long, each from the last one's checkpoint) are drawn on one time
+axis.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import matplotlib.pyplot as plt
 
 HERE = Path(__file__).resolve().parent
 LOGS = HERE / "training"
+#: GeoNet's runs in order (geonet_more.toml starts from geonet's checkpoint, and so on).
+GEONET_CHAIN = ("geonet", "geonet_more", "geonet_long")
 
 
 def _rows(name: str) -> list[dict]:
@@ -33,15 +36,22 @@ def _evals(rows: list[dict], offset: float = 0.0) -> tuple[list[float], list[dic
 
 def main() -> None:
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-    first, more = _rows("geonet"), _rows("geonet_more")
-    t1, e1 = _evals(first)
-    t2, e2 = _evals(more, offset=(first[-1]["seconds"] / 60 if first else 0.0))
-    t, e = t1 + t2, e1 + e2
+    # The chain of GeoNet runs, each continued from the last one's checkpoint.
+    t, e, starts, offset = [], [], [], 0.0
+    for name in GEONET_CHAIN:
+        rows = _rows(name)
+        if not rows:
+            continue
+        tt, ee = _evals(rows, offset)
+        if t:
+            starts.append(offset)
+        t, e = t + tt, e + ee
+        offset += rows[-1]["seconds"] / 60
     ax = axes[0]
     for key, label in (("iou_mean", "mean mask IoU"), ("iou_cylinder_body", "cylinder body IoU"), ("iou_cuboid_body", "cuboid body IoU"), ("iou_cylinder_profile", "cylinder profile IoU"), ("ap70_mean", "AP@0.7")):
         ax.plot(t, [x.get(key) for x in e], "o-", ms=3, label=label)
-    if t2:
-        ax.axvline(t2[0] - 0.5, color="gray", ls=":", lw=1)
+    for x in starts:
+        ax.axvline(x, color="gray", ls=":", lw=1)
     ax.set(title="GeoNet stage 1 (validation, seed 2000)", xlabel="training time on 1 CPU core (min)", ylim=(0, 1))
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)

@@ -145,14 +145,15 @@ def _cli(argv, capsys):
 
 
 def _scene(tmp_path: Path) -> tuple[Path, Path]:
-    """A 64x64 photo and a masks folder with one body and no profile."""
+    """A 64x64 photo and a masks folder with one squat cylinder body and no profile (no
+    axis to sweep, so nothing can be modeled)."""
     photo = tmp_path / "photo.png"
     Image.fromarray(RGB).resize((64, 64)).save(photo)
     masks = tmp_path / "masks"
     masks.mkdir()
     body = np.zeros((64, 64), np.uint8)
-    body[20:44, 28:36] = 255
-    Image.fromarray(body).save(masks / "cuboid_body_0.png")
+    body[24:40, 24:40] = 255
+    Image.fromarray(body).save(masks / "cylinder_body_0.png")
     return photo, masks
 
 
@@ -218,6 +219,6 @@ def test_no_part_name_or_file_name_writes_outside_out(tmp_path, capsys):
     # Mask files name their class and number only; anything else is refused.
     (tmp_path / "s").mkdir()
     photo, masks = _scene(tmp_path / "s")
-    (masks / "cuboid_body_0.png").rename(masks / "cuboid_body_..png")
+    (masks / "cylinder_body_0.png").rename(masks / "cylinder_body_..png")
     code, _, err = _cli(["run", photo, "--masks", masks, "-o", tmp_path / "s" / "o"], capsys)
     assert code == 2 and "name is not <class>_<k>.png" in err
