@@ -91,8 +91,9 @@ def _depth_buffer(camera: Camera, meshes: Sequence[TriMesh]) -> np.ndarray:
             keep = i + j <= k
             a, b = i[keep] / k, j[keep] / k
             bary = np.column_stack([1 - a - b, a, b])  # (p, 3)
-            pts = np.einsum("pc,tcd->tpd", bary, tri_xy[sel]).reshape(-1, 2)
-            dep = np.einsum("pc,tc->tp", bary, tri_z[sel]).reshape(-1)
+            # Batched matrix products (BLAS); einsum took most of the export's time here.
+            pts = np.matmul(bary, tri_xy[sel]).reshape(-1, 2)
+            dep = (tri_z[sel] @ bary.T).reshape(-1)
             col, row = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
             ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
             np.minimum.at(buf, row[ok] * w + col[ok], dep[ok])

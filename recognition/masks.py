@@ -387,4 +387,5 @@ def write_masks(masks: MaskSet, out: Path) -> None:
 
     out.mkdir(parents=True, exist_ok=True)
     for inst in masks.instances:
-        Image.fromarray(np.where(inst.mask, 255, 0).astype(np.uint8)).save(out / f"{inst.name}.png")
+        # Two-level images compress well at any level; the fastest is 5x quicker than the default.
+        Image.fromarray(np.where(inst.mask, 255, 0).astype(np.uint8)).save(out / f"{inst.name}.png", compress_level=1)

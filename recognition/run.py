@@ -73,7 +73,7 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
     t3 = time.perf_counter()
     with staged_dir(out) as stage:
         write_into(model, stage, photo=image)  # model.glb textured from the photo
-        Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png")
+        Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png", compress_level=1)
         write_masks(mask_set, stage / "masks")
         if scores is not None:
             # Beside masks/, not in it: masks/ stays a valid --masks folder.
