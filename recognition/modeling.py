@@ -326,7 +326,43 @@ def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
         proj = k.project(start + np.outer(ts, a))
         t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
         swept = sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
+    if half is None:
+        best = _tuned_length(union, k, start, a, ref, size0, t_end)
+        if best != t_end:
+            swept = sweep_axis(np.array([start, start + a * best]), union, k, ref=ref, size0=size0)
     return swept
+
+
+#: Lengths tried, as multiples of the end-cap estimate, by :func:`_tuned_length`.
+LENGTH_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)
+#: ... on the masks at this resolution (long side, pixels).
+LENGTH_SEARCH_PX = 128
+
+
+def _tuned_length(union: np.ndarray, k: Intrinsics, start, a, ref, size0: float, t_end: float) -> float:
+    """The straight cylinder's length whose swept silhouette best matches the mask.
+
+    The end-cap estimate misses where the body bulges below its profile (a pot under its
+    lid) or narrows to a rounded end: there the far outline is no end cap's arc. Each
+    candidate is swept and scored by silhouette IoU on the masks at 128 px, so the search
+    costs a few full-resolution sweeps' time (fewer frames measured worse: mugs and
+    composites lose their bulges)."""
+    import cv2
+
+    scale = min(1.0, LENGTH_SEARCH_PX / max(union.shape))
+    h, w = max(8, round(union.shape[0] * scale)), max(8, round(union.shape[1] * scale))
+    small = cv2.resize(union.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA) > 0
+    ks = Intrinsics(k.f * w / union.shape[1], k.cx * w / union.shape[1], k.cy * h / union.shape[0])
+    best, best_iou = t_end, -1.0
+    for factor in LENGTH_FACTORS:
+        try:
+            sw = sweep_axis(np.array([start, start + a * t_end * factor]), small, ks, ref=ref, size0=size0)
+        except BadInputError:
+            continue
+        iou = _silhouette_iou([_Fitted(None, PartKind.CYLINDER, sw, ref, True, None)], ks, small)  # type: ignore[arg-type]
+        if iou > best_iou + 1e-9:
+            best, best_iou = t_end * factor, iou
+    return best
 
 
 

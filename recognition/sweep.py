@@ -121,14 +121,15 @@ def sweep_axis(
         run = mask_run(mask, c2[i], across)
         if run is None:
             continue
-        sec = k.project(section_points(pts[i], tang[i], ref, half))
+        unit = section_points(pts[i], tang[i], ref, half)
+        sec = k.project(unit)
         proj = (sec - c2[i]) @ across
         extent = proj.max() - proj.min()
         if extent <= 1e-9:
             continue
         # Projected extent is nearly linear in the section size: two fixed-point steps.
         size = (run[1] - run[0]) / extent
-        sec2 = k.project(pts[i] + size * (section_points(pts[i], tang[i], ref, half) - pts[i]))
+        sec2 = k.project(pts[i] + size * (unit - pts[i]))
         proj2 = (sec2 - c2[i]) @ across
         size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
         sizes[i] = size
