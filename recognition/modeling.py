@@ -377,6 +377,9 @@ def _box_sweep(union, k, start, a, ref, length, taper, rect: Rect3D) -> SweptAxi
         tapered = sweep_axis(axis3, union, k, ref=ref, size0=1.0, half=(rect.height / 2, rect.width / 2))
     except BadInputError:
         return held
+    # Frame by frame, a section can collapse where the mask is thin (an edge-on face);
+    # a block keeps at least a quarter of its end face.
+    tapered = SweptAxis(tapered.centres, tapered.tangents, np.maximum(tapered.sizes, 0.25))
     probe = [_Fitted(None, PartKind.CUBOID, sw, ref, True, rect) for sw in (held, tapered)]  # type: ignore[arg-type]
     return tapered if _silhouette_iou(probe[1:], k, union) > _silhouette_iou(probe[:1], k, union) else held
 

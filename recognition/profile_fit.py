@@ -291,6 +291,8 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
 BOX_FIT_PX = 128
 #: Rotation (3), centre shift in the image (2), log width, height, length, far-end taper.
 N_PARAMS = 9
+#: The far end's scale stays within a factor of 4 of the face's (a box is no pyramid).
+BOX_LOG_TAPER = (-math.log(4.0), math.log(4.0))
 #: A box fit costing less (1 - IoU, face plus body) is not tried from a second start.
 GOOD_BOX_COST = 0.15
 #: At most this many of the best-scoring starts are fitted.
@@ -401,7 +403,7 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
         c = k.ray((c2 + x[3:5])[None])[0] * z
         u, v, n = r[:, 0], r[:, 1], r[:, 2]  # r0's columns are u, v and u x v
         w, h, length = w0 * math.exp(x[5]), h0 * math.exp(x[6]), l0 * math.exp(x[7])
-        return c, u, v, n, w, h, length, math.exp(x[8])
+        return c, u, v, n, w, h, length, math.exp(float(np.clip(x[8], *BOX_LOG_TAPER)))
 
     def corners(x, *args) -> np.ndarray | None:
         """The box's eight corners in crop pixels (end face first), or None if invalid."""
