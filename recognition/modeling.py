@@ -693,7 +693,7 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
 # ----------------------------------------------------------------------------- world frame
 
 
-def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, size_mm: float, name: str) -> PartGraph:
+def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, size_mm: float, name: str, warnings: list[str]) -> PartGraph:
     first = next((f for f in fitted if f.profile is not None), None)
     # Up: the first profile's outward normal; with none (side views only), the image's up.
     up = first.profile.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
@@ -760,7 +760,18 @@ def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, siz
     m[:3, :3] = basis.T
     m[:3, 3] = -basis.T @ origin_cam
     cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(tuple(float(v) for v in row) for row in m))
-    return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
+    # A part the fit left outside the graph's rules (a size below the floor, say) is
+    # dropped with its attached parts and a warning; the rest of the model stands.
+    while True:
+        try:
+            return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
+        except PartGraphError as err:
+            bad = err.where.split(".", 1)[0]
+            if len(parts) < 2 or bad not in {p.name for p in parts}:
+                raise
+            gone = {bad} | {p.name for p in parts if p.parent == bad}
+            parts = [p for p in parts if p.name not in gone]
+            warnings.append(f"{', '.join(sorted(gone))}: dropped ({err.what})")
 
 
 #: Ever smoother, sparser trajectories tried when a fitted curve bends tighter than its
@@ -885,7 +896,7 @@ def model_from_masks(
     t3 = time.perf_counter()
     # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
     f = f / work_scale
-    graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name)
+    graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name, warnings)
     t4 = time.perf_counter()
     seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2, "graph": t4 - t3}
     return ModelingResult(graph, f, estimated, tuple(warnings), seconds)

@@ -346,3 +346,24 @@ def test_box_without_profile_is_modeled(tmp_path, tilt, spin):
     assert [p.kind.value for p in res.graph.parts] == ["cuboid"]
     assert any("no visible profile" in w for w in res.warnings)
     assert _iou(model_silhouette(res.graph), body) >= 0.9
+
+
+def test_a_part_outside_the_rules_is_dropped_not_the_model(tmp_path, monkeypatch):
+    # If one fitted part breaks the graph's rules (here: a radius shrunk below the floor),
+    # the model keeps the other parts and says what was dropped.
+    from dataclasses import replace
+
+    import recognition.modeling as modeling
+    from autosweep_cad.graph import Circle
+
+    orig = modeling._sweepable
+
+    def shrink_second(part, centres):
+        part = orig(part, centres)
+        return replace(part, profile=Circle(1e-6)) if part.name == "body_1" else part
+
+    monkeypatch.setattr(modeling, "_sweepable", shrink_second)
+    _two_cups(tmp_path / "m", swap=False)
+    res = model_from_masks(read_masks(tmp_path / "m"), focal_px=400)
+    assert [p.name for p in res.graph.parts] == ["body_0"]
+    assert any(w.startswith("body_1: dropped") for w in res.warnings)
