@@ -293,10 +293,10 @@ BOX_FIT_PX = 128
 N_PARAMS = 9
 #: The far end's scale stays within a factor of 4 of the face's (a box is no pyramid).
 BOX_LOG_TAPER = (-math.log(4.0), math.log(4.0))
-#: A box fit costing less (1 - IoU, face plus body) is not tried from a second start.
-GOOD_BOX_COST = 0.15
-#: At most this many of the best-scoring starts are fitted.
+#: This many of the best-scoring starts get a short descent (this many evaluations);
+#: the best of them is then fitted to convergence.
 BOX_STARTS = 3
+SCREEN_NFEV = 8
 
 
 def _rotation(w: np.ndarray) -> np.ndarray:
@@ -370,7 +370,8 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     and the body runs from the face away from the camera (along -normal).
 
     Starts: the vanishing-point rectangle where it is sane, and rectangles tilted 15-75
-    degrees from the view ray towards the body, each at three turns about its normal.
+    degrees from the view ray towards the body, each at three turns about its normal;
+    the best three get a short descent, and the best of those the full one.
     Returns the rectangle, the box's length (same units) and the far end's scale.
     """
     import cv2
@@ -499,12 +500,21 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     best_x, best_args, best_cost = np.zeros(N_PARAMS), scored[0][1], scored[0][0]
     from scipy.optimize import least_squares
 
-    for i, (_, args) in enumerate(scored[:BOX_STARTS]):
-        if i and best_cost < GOOD_BOX_COST:
-            break
-        res = least_squares(residuals, np.zeros(N_PARAMS), args=args, method="trf", diff_step=1e-3, max_nfev=40, ftol=1e-3, xtol=1e-3, x_scale=np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1]))
-        c_fit = cost(res.x, *args)
+    x_scale = np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1])
+
+    def descend(x0: np.ndarray, args, nfev: int) -> np.ndarray:
+        return least_squares(residuals, x0, args=args, method="trf", diff_step=1e-3, max_nfev=nfev, ftol=1e-3, xtol=1e-3, x_scale=x_scale).x
+
+    # A short descent from each of the best starts, then the best of those to the end:
+    # most boxes need more than one start, and a few steps tell the starts apart.
+    for _, args in scored[:BOX_STARTS]:
+        x = descend(np.zeros(N_PARAMS), args, SCREEN_NFEV)
+        c_fit = cost(x, *args)
         if c_fit < best_cost:
-            best_x, best_args, best_cost = res.x, args, c_fit
+            best_x, best_args, best_cost = x, args, c_fit
+    x = descend(best_x, best_args, 40)
+    c_fit = cost(x, *best_args)
+    if c_fit < best_cost:
+        best_x, best_cost = x, c_fit
     c, u, v, _, w, h, length, taper = box(best_x, *best_args)
     return Rect3D(c, u, v, float(w), float(h)), float(length), float(taper)
