@@ -612,7 +612,7 @@ def _nearest_fitted(body: Instance, fitted: dict[str, _Fitted], height: int) -> 
     return name if gaps[name] <= 0.03 * height else None
 
 
-# ----------------------------------------------------------------------------- focal search
+# ----------------------------------------------------------------------------- silhouettes
 
 
 def _silhouette_iou(fitted: list[_Fitted], k: Intrinsics, target: np.ndarray) -> float:

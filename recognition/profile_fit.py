@@ -9,10 +9,9 @@ about the camera centre, so every profile is placed with its centre at depth
   centre span a cone ``Q = K^T M K``, and a plane cuts that cone in a circle for exactly
   two normals, given in closed form by ``Q``'s eigen-decomposition; the circle's centre
   lies along ``Q^-1 n``. The paper reaches the same circle by Levenberg-Marquardt from a
-  PCA start; the closed form is exact for a clean ellipse and costs microseconds, which
-  leaves the time for searching the field of view over the whole model
-  (:func:`recognition.modeling.estimate_focal`). Which of the two normals is right is
-  decided there too, by the body the profile caps.
+  PCA start; the closed form is exact for a clean ellipse and costs microseconds. Which
+  of the two normals is right is decided in :mod:`recognition.modeling`, by the body the
+  profile caps.
 * **Rectangle**: the mask's outline is reduced to a quadrilateral; its two vanishing
   points give the rectangle's edge directions (and, when both are finite, the focal
   length, since the directions must be orthogonal); the corners are the rays' hits on the
