@@ -323,10 +323,15 @@ def _rect_is_sane(rect: Rect3D, quad: np.ndarray, k: Intrinsics) -> bool:
     return bool(err < 0.35 * side)
 
 
+def _corner_offsets(u: np.ndarray, v: np.ndarray, width: float, height: float) -> np.ndarray:
+    """A rectangle's corners (4, 3) about its centre, counter-clockwise about u x v."""
+    hu, hv = 0.5 * width * u, 0.5 * height * v
+    return np.array([-hu - hv, hu - hv, hu + hv, -hu + hv])
+
+
 def rect_corners(rect: Rect3D) -> np.ndarray:
     """The four corners (4, 3), counter-clockwise about the normal."""
-    hu, hv = 0.5 * rect.width * rect.u, 0.5 * rect.height * rect.v
-    return rect.centre + np.array([-hu - hv, hu - hv, hu + hv, -hu + hv])
+    return rect.centre + _corner_offsets(rect.u, rect.v, rect.width, rect.height)
 
 
 def _outline_residuals(poly: np.ndarray, outline: np.ndarray, dist: np.ndarray, n_samples: int = 32) -> np.ndarray:
@@ -374,7 +379,9 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     Returns the rectangle, the box's length (same units) and the far end's scale.
     """
     import cv2
-    ys, xs = np.nonzero(union | profile)
+
+    whole = union | profile
+    ys, xs = np.nonzero(whole)
     if len(xs) < 8:
         raise BadInputError("profile", "body too small to fit a box")
     pad = 4
@@ -383,11 +390,8 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     s = min(1.0, BOX_FIT_PX / max(x1 - x0, y1 - y0))
     cw, ch = max(int(round((x1 - x0) * s)), 1), max(int(round((y1 - y0) * s)), 1)
     prof_c = cv2.resize(profile[y0:y1, x0:x1].astype(np.uint8), (cw, ch), interpolation=cv2.INTER_AREA) > 0
-    body_c = cv2.resize((union | profile)[y0:y1, x0:x1].astype(np.uint8), (cw, ch), interpolation=cv2.INTER_AREA) > 0
+    body_c = cv2.resize(whole[y0:y1, x0:x1].astype(np.uint8), (cw, ch), interpolation=cv2.INTER_AREA) > 0
     n_prof, n_body = max(int(prof_c.sum()), 1), max(int(body_c.sum()), 1)
-
-    def to_crop(px: np.ndarray) -> np.ndarray:
-        return np.round(((px - [x0, y0]) * s) * 4).astype(np.int32)  # 2 fractional bits
 
     canvas = np.zeros((ch, cw), np.uint8)
 
@@ -408,7 +412,7 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     def corners(x, *args) -> np.ndarray | None:
         """The box's eight corners in crop pixels (end face first), or None if invalid."""
         c, u, v, n, w, h, length, taper = box(x, *args)
-        corner = np.array([-u * w - v * h, u * w - v * h, u * w + v * h, -u * w + v * h]) * 0.5
+        corner = _corner_offsets(u, v, w, h)
         pts = np.vstack([c + corner, c - n * length + taper * corner])
         if np.any(pts[:, 2] <= 1e-6 * z0) or n @ c > 0:
             return None
@@ -465,11 +469,15 @@ def fit_box(quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrins
     ray_c = k.ray(c2[None])[0]
     side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 2.0)
     byx, bxx = np.nonzero(union & ~profile)
-    to_body = (np.array([bxx.mean(), byx.mean()]) + 0.5 - c2) if len(bxx) else np.array([0.0, 1.0])
+    if len(bxx):  # the body's mass beyond the face: which way the box runs, and how far
+        mass = np.array([bxx.mean(), byx.mean()])
+        to_body = mass + 0.5 - c2
+        length0 = float(np.linalg.norm(mass - c2)) * 2 * z0 / k.f
+    else:
+        to_body, length0 = np.array([0.0, 1.0]), side * z0 / k.f
     if np.linalg.norm(to_body) < 1e-9:
         to_body = np.array([0.0, 1.0])
-    to_body /= np.linalg.norm(to_body)
-    length0 = float(np.linalg.norm(np.array([bxx.mean(), byx.mean()]) - c2)) * 2 * z0 / k.f if len(bxx) else side * z0 / k.f
+    to_body = to_body / np.linalg.norm(to_body)
     starts = []
     try:
         rect0 = rectangle_from_quad(quad, k, depth)
