@@ -84,15 +84,14 @@ class _Fitted:
 class ModelingResult:
     graph: PartGraph
     focal_px: float
-    focal_estimated: bool
+    #: Where the focal length came from: "estimated", "given", or "EXIF" (set by the run).
+    focal_from: str
     warnings: tuple[str, ...]
     seconds: dict = field(default_factory=dict)
-    #: Where the focal length came from: "estimated", "given", or "EXIF" (set by the run).
-    focal_from: str = ""
 
-    def __post_init__(self):
-        if not self.focal_from:
-            object.__setattr__(self, "focal_from", "estimated" if self.focal_estimated else "given")
+    @property
+    def focal_estimated(self) -> bool:
+        return self.focal_from == "estimated"
 
 
 # ----------------------------------------------------------------------------- one body
@@ -363,8 +362,6 @@ def _tuned_length(union: np.ndarray, k: Intrinsics, start, a, ref, size0: float,
         if iou > best_iou + 1e-9:
             best, best_iou = t_end * factor, iou
     return best
-
-
 
 
 def _box_sweep(union, k, start, a, ref, length, taper, rect: Rect3D) -> SweptAxis:
@@ -899,4 +896,4 @@ def model_from_masks(
     graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name, warnings)
     t4 = time.perf_counter()
     seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2, "graph": t4 - t3}
-    return ModelingResult(graph, f, estimated, tuple(warnings), seconds)
+    return ModelingResult(graph, f, "estimated" if estimated else "given", tuple(warnings), seconds)

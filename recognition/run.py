@@ -41,14 +41,15 @@ def trajectory_classifier():
     return TrajectoryClassifier()
 
 
-def _focal(image: np.ndarray, photo: Path, focal_px: float | None, fov_deg: float | None) -> float | None:
+def _focal(image: np.ndarray, photo: Path, focal_px: float | None, fov_deg: float | None) -> tuple[float | None, str | None]:
     """The focal length the user gave (``--focal-px``, ``--fov``), else the photo's EXIF
-    35 mm equivalent, else None (estimated from the masks)."""
+    35 mm equivalent, else None (estimated from the masks); and which of those it is."""
     if fov_deg is not None:
-        return 0.5 * image.shape[0] / math.tan(math.radians(fov_deg) / 2)
+        return 0.5 * image.shape[0] / math.tan(math.radians(fov_deg) / 2), "given"
     if focal_px is not None:
-        return focal_px
-    return exif_focal_px(photo)
+        return focal_px, "given"
+    exif = exif_focal_px(photo)
+    return exif, "EXIF" if exif is not None else None
 
 
 def _name(photo: Path) -> str:
@@ -64,10 +65,10 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
 
     from .preview import overlay
 
-    focal = _focal(image, photo, focal_px, fov_deg)
+    focal, source = _focal(image, photo, focal_px, fov_deg)
     result = model_from_masks(mask_set, focal_px=focal, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
-    if focal is not None and focal_px is None and fov_deg is None:
-        result = replace(result, focal_from="EXIF")
+    if source is not None:
+        result = replace(result, focal_from=source)
     t2 = time.perf_counter()
     model = build_model(result.graph)
     t3 = time.perf_counter()
