@@ -135,6 +135,9 @@ def _line_exit(mask: np.ndarray, k: Intrinsics, start: np.ndarray, direction: np
     return float(ts[i])
 
 
+#: A curved body's profile must be seen at least this obliquely: its normal's image,
+#: over the profile's radius, at least this share of the radius in pixels.
+AXIS_MIN_SHARE = 0.1
 #: P(curved) from the trajectory classifier below / above which only one reading is fitted;
 #: in between, both are, and the silhouette decides.
 CURVED_UNSURE = (0.2, 0.8)
@@ -204,20 +207,108 @@ def _fit_body(body: Instance, profile: Instance, union: np.ndarray, k: Intrinsic
         return _Fitted(body, kind, swept, ref_line, True, prof)
     if straight:
         return _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
-    # The skeleton bends. A fat straight body has a bent skeleton too (its medial axis
-    # runs across it), so keep the curved reading only if it explains the mask better.
+    # The skeleton bends, and leaves the profile along the profile's normal. A profile
+    # whose normal points at the camera (a sliver of an end face, fitted facing it)
+    # cannot start a body that runs across the image; the body is modeled without it.
+    radius_px = size0 * max(half or (1.0,)) * k.f / start[2]
+    if np.linalg.norm(u2[1] - u2[0]) < AXIS_MIN_SHARE * radius_px:
+        if not sure:
+            return _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
+        raise BadInputError(profile.source, "the profile's normal points at the camera, not along its body")
+    # A fat straight body has a bent skeleton too (its medial axis runs across it), so
+    # keep the curved reading only if it explains the mask better.
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
     path2 = _extend_to_boundary(path2, union)
-    rays = k.ray(path2)
-    pts3 = rays * ((ref @ start) / (rays @ ref))[:, None]
-    pts3[0] = start
-    curved_fit = _Fitted(body, kind, sweep_axis(pts3, union, k, ref=ref, size0=size0, half=half), ref, False, prof)
+    planes = _plane_candidates(a, ref) if cyl else [prof.v, prof.u]
+    swept, ref = _lift_in_best_plane(path2, start, planes, union, k, size0, half)
+    curved_fit = _Fitted(body, kind, swept, ref, False, prof)
     if sure:
         return curved_fit
     straight_fit = _Fitted(body, kind, _straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
     if _silhouette_iou([curved_fit], k, union) > _silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit
+
+
+#: Trajectory planes tried for a curved cylinder: the camera-facing plane through the
+#: profile's axis turned about that axis by these angles (degrees), the facing one first.
+PLANE_TURNS_DEG = tuple(sorted(range(-70, 71, 10), key=abs))
+#: A plane that comes within this angle (degrees) of containing a ray of the path lifts it
+#: ill-conditioned (depths run off to infinity); it is not tried.
+PLANE_GRAZE_DEG = 8.0
+#: The end of a sweep whose outline is its end cap, not its sides: left out of the size
+#: trend that judges a plane.
+PLANE_TREND_END = 0.2
+
+
+def _plane_candidates(a: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
+    """Normals of the planes through the axis direction ``a``: ``ref`` (facing the
+    camera) turned about ``a``."""
+    side = np.cross(a, ref)
+    return [math.cos(t) * ref + math.sin(t) * side for t in np.radians(PLANE_TURNS_DEG)]
+
+
+def _lift(path2: np.ndarray, start: np.ndarray, normal: np.ndarray, k: Intrinsics) -> np.ndarray | None:
+    """The image path lifted onto the plane through ``start`` with ``normal``, or None
+    where a ray meets the plane behind the camera or too obliquely."""
+    rays = k.ray(path2)
+    along = rays @ normal
+    cos_min = math.sin(math.radians(PLANE_GRAZE_DEG))
+    if np.any(np.abs(along) < cos_min * np.linalg.norm(rays, axis=1)):
+        return None
+    t = (normal @ start) / along
+    if np.any(t <= 0):
+        return None
+    pts3 = rays * t[:, None]
+    pts3[0] = start
+    return pts3
+
+
+def _size_roughness(swept: SweptAxis, capped_start: bool = True) -> float:
+    """How far the sizes stray from a linear trend along the axis (relative RMS).
+
+    One view cannot tell the depth of a curved axis: every plane through the profile's
+    axis lifts the image path to a curve that projects onto it. The plane changes the
+    depths along the path, and the sizes fitted to the mask's width scale with depth, so
+    only near the true plane do they follow the slow, steady change of a swept section
+    (a pipe's constant radius, a horn's taper). ``capped_start``: the first frame is the
+    fitted profile; else the start is an end seen from the side, left out like the end."""
+    c = swept.centres
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    keep = s <= (1 - PLANE_TREND_END) * s[-1]
+    if not capped_start:
+        keep &= s >= PLANE_TREND_END * s[-1]
+    if keep.sum() < 4:
+        return math.inf
+    sizes = swept.sizes[keep]
+    fit = np.polyval(np.polyfit(s[keep], sizes, 1), s[keep])
+    return float(np.sqrt(np.mean((sizes - fit) ** 2)) / max(float(np.mean(sizes)), 1e-12))
+
+
+def _lift_in_best_plane(path2, start, normals, union, k, size0, half, *, capped_start: bool = True, hold_end: bool = True) -> tuple[SweptAxis, np.ndarray]:
+    """The curved sweep in whichever candidate plane through ``start`` gives the
+    steadiest sizes (:func:`_size_roughness`), and that plane's normal; the first
+    candidate when none lifts cleanly."""
+    best, best_score = None, math.inf
+    for n in normals:
+        pts3 = _lift(path2, start, n, k)
+        if pts3 is None:
+            continue
+        try:
+            trial = sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=False)
+        except BadInputError:
+            continue
+        score = _size_roughness(trial, capped_start)
+        if score < best_score:
+            best, best_score = (pts3, n), score
+    if best is None:
+        rays = k.ray(path2)
+        n = normals[0]
+        pts3 = rays * ((n @ start) / (rays @ n))[:, None]
+        pts3[0] = start
+        best = (pts3, n)
+    pts3, n = best
+    return sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end), n
 
 
 #: A straight axis is turned onto the image's axis line only within this angle.
@@ -409,15 +500,177 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, None, parent=parent.body.name)
 
 
+#: A profile-less part hangs straight from its parent (a table's leg, a lamp's stem) when
+#: its image axis allows a 3D axis within this angle (degrees) of the parent's.
+LEG_MAX_DEG = 20.0
+
+
+def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
+    """A straight profile-less part parallel to its parent's axis, standing on one of the
+    parent's end faces (the paper: a profile-less body starts from its contact with an
+    already built body); None when the body's image axis is not such a line.
+
+    The end of the body's image axis nearest the parent is where it meets the parent, in
+    the plane of the parent's end face it hangs from; its ray meets that plane at the
+    part's top, and the part runs along the parent's axis to where it projects onto the
+    axis's other end."""
+    from scipy.ndimage import distance_transform_edt
+
+    pc = parent.swept.centres
+    a = pc[-1] - pc[0]
+    if np.linalg.norm(a) < 1e-12:
+        return None
+    a /= np.linalg.norm(a)
+    ends = _straight_ends(body.mask)
+    if ends is None:
+        return None
+    gap = distance_transform_edt(~parent.body.mask)
+    h, w = gap.shape
+    near = [gap[min(max(int(p[1]), 0), h - 1), min(max(int(p[0]), 0), w - 1)] for p in ends]
+    p_top, p_bot = ends if near[0] <= near[1] else ends[::-1]
+    # On the parent's image axis (a lamp's stem under its shade) it is the parent's axis
+    # carried on, from the centre of the face it leaves; only a part off that line (a
+    # table's leg) is placed by where it meets the parent's outline.
+    e2 = k.project(pc[[0, -1]])
+    line = (e2[1] - e2[0]) / max(np.linalg.norm(e2[1] - e2[0]), 1e-12)
+    off = [abs(float(np.cross(line, p - e2[0]))) for p in (p_top, p_bot)]
+    width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
+    if max(off) <= max(COAXIAL_PX, COAXIAL_SHARE * width):
+        for face, down in ((pc[-1], a), (pc[0], -a)):
+            q = k.project(np.array([face, face + down * 1e-3 * np.linalg.norm(face)]))
+            if (q[1] - q[0]) @ (p_bot - p_top) > 0 and np.linalg.norm(k.project(face[None])[0] - p_top) < np.linalg.norm(k.project(face[None])[0] - p_bot):
+                return _leg_between(body, parent, k, face, down, p_bot)
+    r1, r2 = k.ray(np.array([p_top, p_bot]))
+    # The part's axis lies in the plane through the camera and its image axis: there,
+    # the direction nearest the parent's axis (a thin parent's own axis is a few degrees
+    # off, which would walk a long leg off its mask).
+    m = np.cross(r1, r2)
+    m /= max(np.linalg.norm(m), 1e-12)
+    # It hangs from the far end face along the axis, or rises from the profile's face.
+    for face, down in ((pc[-1], a), (pc[0], -a)):
+        d3 = down - (down @ m) * m
+        if np.linalg.norm(d3) < 1e-9:
+            continue
+        d3 /= np.linalg.norm(d3)
+        if d3 @ down < math.cos(math.radians(LEG_MAX_DEG)) or abs(a @ r1) < 1e-9:
+            continue
+        top = r1 * ((a @ face) / (a @ r1))
+        q = k.project(np.array([top, top + d3 * 1e-3 * np.linalg.norm(top)]))
+        if top[2] > 0 and (q[1] - q[0]) @ (p_bot - p_top) > 0:
+            break
+    else:
+        return None
+    return _leg_between(body, parent, k, top, d3, p_bot)
+
+
+#: A leg whose image axis lies within this many pixels, or this share of its width, of its
+#: parent's image axis continues the parent's axis.
+COAXIAL_PX = 1.5
+COAXIAL_SHARE = 0.5
+#: A body is a straight bar when it fills this share of its oriented bounding box (a box
+#: leg seen obliquely ends in slanted faces: 0.7 to 0.8; a mug's handle: under 0.5) ...
+STRAIGHT_FILL = 0.65
+#: ... and that box is at least this many times longer than wide.
+STRAIGHT_ELONGATION = 2.0
+
+
+def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
+    """The two ends (2, 2) of a straight bar's image axis, or None if the mask is no bar.
+
+    The principal axis of the pixels, not the skeleton: a rectangle's pruned skeleton
+    still runs into opposite corners, which tilts it."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 10:
+        return None
+    pts = np.column_stack([xs, ys]) + 0.5
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    along, across = (pts - c) @ vt[0], (pts - c) @ vt[1]
+    length, width = np.ptp(along) + 1.0, np.ptp(across) + 1.0
+    if length < STRAIGHT_ELONGATION * width or len(pts) < STRAIGHT_FILL * length * width:
+        return None
+    return np.array([c + along.min() * vt[0], c + along.max() * vt[0]])
+
+
+def _leg_between(body: Instance, parent: _Fitted, k: Intrinsics, top: np.ndarray, d3: np.ndarray, p_bot: np.ndarray) -> _Fitted | None:
+    """The straight part from ``top`` along ``d3`` to the point that projects nearest
+    ``p_bot``, with sections sized to the body's mask."""
+    ts = np.linspace(0.0, 4.0 * float(np.linalg.norm(top)), 4000)
+    proj = k.project(top + np.outer(ts, d3))
+    length = float(ts[np.argmin(np.linalg.norm(proj - p_bot, axis=1))])
+    if length <= 0:
+        return None
+    foot = top + d3 * length
+    mid = 0.5 * (top + foot)
+    m2 = k.project(np.array([top, foot]))
+    d2 = (m2[1] - m2[0]) / max(np.linalg.norm(m2[1] - m2[0]), 1e-12)
+    run = mask_run(body.mask, k.project(mid[None])[0], np.array([-d2[1], d2[0]]))
+    width = ((run[1] - run[0]) if run else 4.0) * mid[2] / k.f
+    ref = parent.ref - (parent.ref @ d3) * d3
+    if np.linalg.norm(ref) < 1e-9:
+        ref = np.cross(d3, [1.0, 0, 0])
+    ref /= np.linalg.norm(ref)
+    cyl = body.cls.is_cylinder
+    prof = None if cyl else Rect3D(top, np.cross(ref, -d3), ref, width, width)
+    swept = sweep_axis(np.array([top, foot]), body.mask, k, ref=ref, size0=width / 2 if cyl else 1.0, half=None if cyl else (width / 2, width / 2), hold_end=False)
+    sizes = swept.sizes.copy()
+    sizes[0] = sizes[1]
+    if not cyl:
+        sizes /= sizes[0]
+        prof = Rect3D(top, prof.u, prof.v, width * swept.sizes[1], width * swept.sizes[1])
+    kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
+    return _Fitted(body, kind, SweptAxis(swept.centres, swept.tangents, sizes), ref, True, prof, parent=parent.body.name)
+
+
+def _legs_on_common_ground(fitted: dict[str, _Fitted], k: Intrinsics) -> None:
+    """Legs of one parent end on one floor (in place).
+
+    A leg is lifted from where it meets its parent in the image; for a back leg that is
+    the parent's near edge, which places it too close and so too short (seen from above,
+    its foot comes out above the others'). The farthest-reaching foot marks the floor, a
+    plane across the parent's axis; a shorter leg is re-lifted from its foot on that
+    floor, up to the parent's face along its own axis."""
+    legs: dict[str, list[str]] = {}
+    for n, f in fitted.items():
+        if f.parent is not None and f.straight and f.parent in fitted:
+            legs.setdefault(f.parent, []).append(n)
+    for parent, names in legs.items():
+        pc = fitted[parent].swept.centres
+        a = (pc[-1] - pc[0]) / max(np.linalg.norm(pc[-1] - pc[0]), 1e-12)
+        axis = {n: fitted[n].swept.centres[-1] - fitted[n].swept.centres[0] for n in names}
+        for down in (a, -a):
+            same = [n for n in names if axis[n] @ down > 0]
+            if len(same) < 2:
+                continue
+            reach = {n: float(fitted[n].swept.centres[-1] @ down) for n in same}
+            floor = max(reach.values())
+            for n in same:
+                f = fitted[n]
+                d3 = axis[n] / np.linalg.norm(axis[n])
+                foot2 = k.project(f.swept.centres[-1][None])[0]
+                ray = k.ray(foot2[None])[0]
+                if reach[n] >= floor * (1 - 1e-6) or down @ ray <= 1e-9:
+                    continue
+                foot = ray * (floor / (down @ ray))
+                top = foot - d3 * ((floor - float(f.swept.centres[0] @ down)) / (d3 @ down))
+                leg = _leg_between(f.body, fitted[parent], k, top, d3, foot2)
+                if leg is not None:
+                    fitted[n] = leg
+
+
 #: A profile-less body is modeled from the side only when its axis is at least this many
 #: times longer than it is wide.
 SIDE_VIEW_MIN_ELONGATION = 1.8
 
 
-def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
+def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitted | None:
     """A cylinder body with no visible profile and nothing to attach to (a bottle or a
     horn seen from the side): its skeleton, carried to both ends, lifted onto the plane
-    through its centre that faces the camera, with round sections sized to the mask."""
+    through its centre that faces the camera, with round sections sized to the mask.
+
+    ``square``: a bent cuboid bar seen from the side, with square sections (the mask
+    tells one side of them only); None if its skeleton is straight (that is a box, for
+    :func:`_fit_box_side`)."""
     ys, xs = np.nonzero(body.mask)
     centre2 = np.array([xs.mean(), ys.mean()]) + 0.5
     far = np.array([xs.min(), ys.min()]) + 0.5  # any start: the pruned path has two ends
@@ -433,22 +686,41 @@ def _fit_side_view(body: Instance, k: Intrinsics) -> _Fitted | None:
     rays = k.ray(path2)
     pts3 = rays * ((plane_n @ anchor) / (rays @ plane_n))[:, None]
     straight = axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
+    if straight and square:
+        return None
     if straight:
         pts3 = pts3[[0, -1]]
-    d2 = path2[min(2, len(path2) - 1)] - path2[0]
+    # The width across the path at its middle, square to the path there.
+    mid = len(path2) // 2
+    d2 = path2[min(mid + 2, len(path2) - 1)] - path2[max(mid - 2, 0)]
     d2 /= max(np.linalg.norm(d2), 1e-12)
-    run = mask_run(body.mask, path2[len(path2) // 2], np.array([-d2[1], d2[0]]))
+    run = mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
     width_px = (run[1] - run[0]) if run else 4.0
     length_px = float(np.linalg.norm(np.diff(path2, axis=0), axis=1).sum())
     if length_px < SIDE_VIEW_MIN_ELONGATION * width_px:
         return None  # a squat body's skeleton runs across it: no axis to trust
     r0 = 0.5 * width_px * REFERENCE_DEPTH / k.f
-    if np.linalg.norm(pts3[-1] - pts3[0]) < 1e-9:
+    chord = pts3[-1] - pts3[0]
+    if np.linalg.norm(chord) < 1e-9:
         return None
-    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
-    sizes = swept.sizes.copy()
-    sizes[0] = sizes[1]
-    return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
+    if straight:
+        swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
+    else:
+        # The plane may turn about the chord, as a profile's plane turns about its axis.
+        normals = _plane_candidates(chord / np.linalg.norm(chord), plane_n)
+        swept, plane_n = _lift_in_best_plane(path2, pts3[0], normals, body.mask, k, 1.0 if square else r0, (r0, r0) if square else None, capped_start=False, hold_end=False)
+    if not square:
+        sizes = swept.sizes.copy()
+        sizes[0] = sizes[1]
+        return _Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
+    sizes = swept.sizes / swept.sizes[1]
+    sizes[0] = 1.0
+    t0 = swept.tangents[0]
+    v = plane_n - (plane_n @ t0) * t0
+    v /= np.linalg.norm(v)
+    side = 2 * r0 * float(swept.sizes[1])
+    rect = Rect3D(swept.centres[0], np.cross(v, -t0), v, side, side)
+    return _Fitted(body, PartKind.CUBOID, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, rect)
 
 
 #: A profile-less cuboid body narrower than this (pixels) is too small to tell a box.
@@ -503,7 +775,12 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
             if body.cls.is_cylinder:
                 side, how = _fit_side_view(body, k), "seen from the side (round sections)"
             else:
-                side, how = _fit_box_side(body, k), "a box with its top edge-on"
+                # A bar the classifier calls bent is swept along its skeleton; a straight
+                # one (or no classifier's word) is a box whose top is seen edge-on.
+                bent = (curved or {}).get(body.name, 0.0) > 0.5
+                side, how = (_fit_side_view(body, k, square=True), "a bent bar seen from the side (square sections)") if bent else (None, "")
+                if side is None:
+                    side, how = _fit_box_side(body, k), "a box with its top edge-on"
             if side is None:
                 warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
             else:
@@ -511,7 +788,7 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
                 fitted[body.name] = side
             continue
         try:
-            h = _fit_handle(body, fitted[parent], k)
+            h = _fit_leg(body, fitted[parent], k) or _fit_handle(body, fitted[parent], k)
         except BadInputError as err:
             warnings.append(f"{body.name}: {err}; skipped")
             continue
@@ -519,6 +796,7 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
             warnings.append(f"{body.name}: too small to find an axis; skipped")
             continue
         fitted[body.name] = h
+    _legs_on_common_ground(fitted, k)
     for name, f in fitted.items():
         unions.setdefault(name, f.body.mask)
     _place_by_contact(fitted, unions, k, masks.height)
@@ -717,7 +995,7 @@ def _to_graph(fitted: list[_Fitted], k: Intrinsics, width: int, height: int, siz
     counters: dict[str, int] = {}
     names_of: dict[str, str] = {}
     for f in fitted:
-        stem = "body" if f.parent is None else "handle"
+        stem = "body" if f.parent is None else "leg" if f.straight else "handle"
         if f.kind is PartKind.CUBOID and f.parent is None:
             stem = "box"
         n = counters.get(stem, 0)

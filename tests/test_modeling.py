@@ -367,3 +367,81 @@ def test_a_part_outside_the_rules_is_dropped_not_the_model(tmp_path, monkeypatch
     res = model_from_masks(read_masks(tmp_path / "m"), focal_px=400)
     assert [p.name for p in res.graph.parts] == ["body_0"]
     assert any(w.startswith("body_1: dropped") for w in res.warnings)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_table_legs_stand_under_the_top(tmp_path, seed, monkeypatch):
+    # A table's legs have no visible profile. Lifted like a mug's handle (onto the plane
+    # through the top's axis) they all land in one plane; as legs they stand on the top's
+    # underside, parallel to its axis, each at its own corner, ending on one floor.
+    import recognition.modeling as modeling
+    from autosweep_cad.graph import CurveKind
+    from recognition.evaluate import chamfer_error, surface_samples
+
+    d = _scene(tmp_path, "table", seed)
+    truth = load_graph(d / "parts.json")
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+
+    def fit():
+        res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
+        return res.graph, chamfer_error(res.graph, pts, np.random.default_rng(0))
+
+    graph, as_legs = fit()
+    legs = [p for p in graph.parts if p.name.startswith("leg_")]
+    assert len(legs) == 4 and all(p.trajectory.curve is CurveKind.LINE and p.parent == "box_0" for p in legs)
+    monkeypatch.setattr(modeling, "_fit_leg", lambda *a, **k: None)
+    _, as_handles = fit()
+    assert as_legs < 0.02 and as_legs < 0.5 * as_handles
+
+
+def test_bent_bar_without_profile_is_swept_not_boxed(tmp_path):
+    # A bent bar seen from the side shows no end face. The classifier calls it curved,
+    # so it is swept along its skeleton with square sections instead of being boxed.
+    from autosweep_cad.graph import CurveKind
+    from recognition.run import trajectory_classifier
+
+    d = _scene(tmp_path, "bent_bar", 3)
+    masks = read_masks(d / "masks")
+    assert not masks.profiles
+    res = model_from_masks(masks, focal_px=load_graph(d / "parts.json").camera.fx, classifier=trajectory_classifier())
+    (part,) = res.graph.parts
+    assert part.kind.value == "cuboid" and part.trajectory.curve is CurveKind.SPLINE
+    assert any("bent bar" in w for w in res.warnings)
+    assert _iou(model_silhouette(res.graph), _union(masks)) >= 0.85
+
+
+def test_lifting_onto_a_plane_the_rays_graze_is_refused():
+    from recognition.modeling import _lift
+    from recognition.profile_fit import Intrinsics
+
+    k = Intrinsics(300.0, 128.0, 128.0)
+    path2 = np.array([[128.0, 128.0], [140.0, 100.0], [160.0, 80.0]])
+    start = np.array([0.0, 0.0, 100.0])
+    assert _lift(path2, start, np.array([0.0, 0.0, 1.0]), k) is not None  # facing the camera
+    assert _lift(path2, start, np.array([1.0, 0.0, 0.0]), k) is None  # contains the centre ray
+
+
+def test_curved_axis_plane_is_found_not_assumed(tmp_path, monkeypatch):
+    # A horn bends in a vertical plane at a random azimuth. Lifting its skeleton onto the
+    # camera-facing plane (the paper's choice) puts its far end at the wrong depth; the
+    # plane whose lift gives the steadiest section sizes is nearer the truth here. (One
+    # scene as a regression floor: the benchmark reports the spread over many.)
+    import recognition.modeling as modeling
+    from recognition.evaluate import chamfer_error, surface_samples
+    from recognition.run import trajectory_classifier
+
+    d = _scene(tmp_path, "horn", 1)
+    truth = load_graph(d / "parts.json")
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+
+    def error() -> float:
+        res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx, classifier=trajectory_classifier())
+        return chamfer_error(res.graph, pts, np.random.default_rng(0))
+
+    searched = error()
+    orig = modeling._lift_in_best_plane
+    monkeypatch.setattr(modeling, "_lift_in_best_plane", lambda path2, start, normals, *a, **kw: orig(path2, start, normals[:1], *a, **kw))
+    facing = error()
+    assert searched < 0.05 and searched < 0.6 * facing
