@@ -308,7 +308,7 @@ def _lift_in_best_plane(path2, start, normals, union, k, size0, half, *, capped_
         pts3[0] = start
         best = (pts3, n)
     pts3, n = best
-    return sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end), n
+    return sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end, inscribed_end=hold_end), n
 
 
 #: A straight axis is turned onto the image's axis line only within this angle.
@@ -417,10 +417,8 @@ def _straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
         t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
         swept = sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
     if half is None:
-        best = _tuned_length(union, k, start, a, ref, size0, t_end)
-        if best != t_end:
-            swept = sweep_axis(np.array([start, start + a * best]), union, k, ref=ref, size0=size0)
-    return swept
+        t_end = _tuned_length(union, k, start, a, ref, size0, t_end)
+    return sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half, inscribed_end=True)
 
 
 #: Lengths tried, as multiples of the end-cap estimate, by :func:`_tuned_length`.

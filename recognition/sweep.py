@@ -94,6 +94,7 @@ def sweep_axis(
     half: tuple[float, float] | None = None,
     frames: int = FRAMES,
     hold_end: bool = True,
+    inscribed_end: bool = False,
 ) -> SweptAxis:
     """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
 
@@ -133,6 +134,8 @@ def sweep_axis(
         proj2 = (sec2 - c2[i]) @ across
         size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
         sizes[i] = size
+    if SIZE_FIT == "inscribed":
+        sizes[1:] = _inscribed(mask, k, pts[1:], tang[1:], ref, half, sizes[1:])
     valid = np.isfinite(sizes)
     if valid.sum() < 2:
         sizes[:] = size0
@@ -140,10 +143,79 @@ def sweep_axis(
         idx = np.arange(frames)
         sizes = np.interp(idx, idx[valid], sizes[valid])
     if hold_end:
-        sizes = _hold_end(pts, tang, c2, sizes, k, ref, half)
+        held = _hold_end(pts, tang, c2, sizes, k, ref, half)
+        if inscribed_end:
+            zone = held != sizes
+            if zone.any():
+                guess = np.where(zone, held, np.nan)[1:]
+                ins = _inscribed(mask, k, pts[1:], tang[1:], ref, half, 0.5 * guess * 1.0001)
+                ins = np.concatenate([[np.nan], ins])
+                held = np.where(zone & np.isfinite(ins), np.minimum(held, ins), held)
+        sizes = held
     sizes = laplacian_smooth(sizes)
     sizes[0] = size0
     return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
+
+
+#: How a frame's size is fitted: "width" matches the section's projected extent across
+#: the projected axis to the mask's run on that line; "inscribed" takes the largest
+#: section whose projected outline stays inside the mask (the paper's "samples outside
+#: the mask" term), which also holds where the outline runs oblique to the axis.
+SIZE_FIT = "width"
+#: A projected outline sample counts as outside beyond this distance (pixels) from the
+#: mask's boundary ...
+INSCRIBED_SLACK_PX = 0.5
+#: ... and a section is inside while at most this share of its samples are outside.
+INSCRIBED_SHARE = 0.1
+
+
+def _signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Distance (pixels) to the mask's boundary, positive outside, at pixel centres."""
+    from scipy.ndimage import distance_transform_edt
+
+    return np.where(mask, -distance_transform_edt(mask), distance_transform_edt(~mask)) + np.where(mask, 0.5, -0.5)
+
+
+def _outline_offsets(centres, tangents, ref, half, n: int = 48) -> np.ndarray:
+    """(m, n, 3) offsets from each centre to its unit section's outline samples."""
+    out = np.empty((len(centres), n, 3))
+    for i, (c, t) in enumerate(zip(centres, tangents)):
+        if half is None:
+            out[i] = section_points(c, t, ref, None, n) - c
+        else:
+            corners = section_points(c, t, ref, half) - c
+            w = np.linspace(0, 1, n // 4, endpoint=False)[:, None]
+            out[i] = np.concatenate([p + w * (q - p) for p, q in zip(corners, np.roll(corners, -1, axis=0))])
+    return out
+
+
+def _inscribed(mask, k: Intrinsics, centres, tangents, ref, half, guess: np.ndarray, iterations: int = 14) -> np.ndarray:
+    """Per frame, the largest section size whose projected outline lies inside the mask
+    (bisection on all frames at once, up to twice the width estimate ``guess``); NaN where
+    the frame's centre is off the mask or there is no estimate."""
+    from scipy.ndimage import map_coordinates
+
+    sdf = _signed_distance(mask)
+    off = _outline_offsets(centres, tangents, ref, half)
+    hi = np.where(np.isfinite(guess), 2.0 * guess, np.nan)
+    lo = np.zeros_like(hi)
+
+    def inside(s: np.ndarray) -> np.ndarray:
+        p = centres[:, None, :] + s[:, None, None] * off
+        z = np.maximum(p[..., 2], 1e-9)
+        x, y = k.f * p[..., 0] / z + k.cx - 0.5, k.f * p[..., 1] / z + k.cy - 0.5
+        d = map_coordinates(sdf, [y.ravel(), x.ravel()], order=1, mode="nearest").reshape(x.shape)
+        return (d > INSCRIBED_SLACK_PX).mean(axis=1) <= INSCRIBED_SHARE
+
+    ok = np.isfinite(hi)
+    hi_safe = np.where(ok, hi, 0.0)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi_safe)
+        good = inside(mid)
+        lo = np.where(good, mid, lo)
+        hi_safe = np.where(good, hi_safe, mid)
+    out = np.where(ok & (lo > 1e-3 * np.nanmax(np.where(ok, hi, 0.0), initial=1.0)), lo, np.nan)
+    return out
 
 
 def _hold_end(pts, tang, c2, sizes, k, ref, half) -> np.ndarray:
