@@ -4,8 +4,8 @@ Frames are placed uniformly along the lifted 3D axis. For each frame the cross-s
 (circle or rectangle, perpendicular to the axis) is projected, and its size is the one
 whose projected extent across the projected axis matches the mask's extent on the same
 line. Near the far end the body's outline is the end cap's arc, not the sides; there the
-size is held at its last side value, and the end itself is placed where the projected
-end cap reaches the mask's end. Sizes and centres are then Laplacian-smoothed.
+size follows the side frames' trend, kept inside the mask, and the end itself is placed
+where the projected end cap reaches the mask's end. Sizes are then Laplacian-smoothed.
 """
 
 from __future__ import annotations
@@ -101,6 +101,8 @@ def sweep_axis(
     ``ref`` orients the section (a direction not along the axis); ``size0`` is the
     section size at the first frame (the profile's radius, or 1 for rectangles scaled
     from ``half``). The first frame keeps ``size0`` (it is the fitted profile).
+    ``hold_end``: sizes in the end-cap zone follow the side frames' trend
+    (:func:`_hold_end`); ``inscribed_end``: and are kept inside the mask there.
     """
     from .axis import resample
 
@@ -134,8 +136,6 @@ def sweep_axis(
         proj2 = (sec2 - c2[i]) @ across
         size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
         sizes[i] = size
-    if SIZE_FIT == "inscribed":
-        sizes[1:] = _inscribed(mask, k, pts[1:], tang[1:], ref, half, sizes[1:])
     valid = np.isfinite(sizes)
     if valid.sum() < 2:
         sizes[:] = size0
@@ -157,11 +157,12 @@ def sweep_axis(
     return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
 
 
-#: How a frame's size is fitted: "width" matches the section's projected extent across
-#: the projected axis to the mask's run on that line; "inscribed" takes the largest
-#: section whose projected outline stays inside the mask (the paper's "samples outside
-#: the mask" term), which also holds where the outline runs oblique to the axis.
-SIZE_FIT = "width"
+#: Everywhere but the end, a frame's size matches its section's projected extent across
+#: the projected axis to the mask's run on that line. In the end-cap zone the outline runs
+#: across the axis, and ``inscribed_end`` also keeps each section's projected outline
+#: inside the mask (the paper's "samples outside the mask" term). Taken everywhere, that
+#: measured worse on the benchmark set (3D median 1.62% -> 2.44%): one notch in a mask
+#: shrinks a whole section.
 #: A projected outline sample counts as outside beyond this distance (pixels) from the
 #: mask's boundary ...
 INSCRIBED_SLACK_PX = 0.5
