@@ -331,7 +331,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif args.shell is not None:
         raise BadInputError("--shell", "needs --print")
     if args.masks is None:
-        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine, print_options=print_options)
+        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine, print_options=print_options, overlap_imports=True)
     else:
         report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, print_options=print_options)
     for w in report.warnings:

@@ -34,6 +34,11 @@ class AutosweepError(Exception):
         # One line, whatever a file name or a field holds: control characters are escaped.
         super().__init__(_CONTROL.sub(lambda m: repr(m.group())[1:-1], text))
 
+    def __reduce__(self):
+        # Pickled as its two fields (the default would re-call __init__ with the joined
+        # message alone): errors cross from a worker process to the CLI intact.
+        return (type(self), (self.where, self.what))
+
 
 class BadInputError(AutosweepError):
     """A file, option or value given by the user is unusable."""

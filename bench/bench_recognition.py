@@ -1,13 +1,14 @@
 """Benchmark: recognition (GeoNet + refinement + trajectory LeNet) and the automatic run.
 
     python bench/bench_recognition.py [--count 200] [--seed 3000] [--real ../shared/dev-real]
-                                      [--ablation runs] [--skip-time]
+                                      [--ablation runs] [--skip-time] [--trajectory-count 1000]
 
 1. Held-out synthetic scenes (`autosweep synth COUNT --seed SEED`, a seed no network saw,
    made in a temporary folder): per-class mask IoU and instance mask AP at 0.5/0.7/0.9
    without refinement, with the shipped refinement, and with each ablation checkpoint
    found under ``--ablation`` (``runs/refine_*/refine.pt``: other inputs, plain convs);
-   the trajectory classifier's accuracy on every visible body of the set.
+   the trajectory classifier's accuracy on every visible body of the set, and on a
+   larger set of its own (``--trajectory-count`` scenes, seed SEED + 500; 0 skips it).
 2. Real photos (``--real``, evaluation only): body and profile IoU of the predicted masks
    against the given ones, and the silhouette IoU of the fully automatic model; overlays
    go to bench/results/recognition-real/ (not committed: the photos are not ours).
@@ -174,6 +175,9 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "dev-real")
     ap.add_argument("--ablation", type=Path, default=ROOT / "runs")
     ap.add_argument("--skip-time", action="store_true")
+    # The LeNet is cheap to run, and 200 scenes hold only about 300 bodies (a standard
+    # error near 1.4 points at 94%): it is also measured on a larger set of its own.
+    ap.add_argument("--trajectory-count", type=int, default=1000)
     args = ap.parse_args()
     out: dict = {"set": f"autosweep synth {args.count} --seed {args.seed} --size 256"}
     with tempfile.TemporaryDirectory() as tmp:
@@ -187,6 +191,11 @@ def main() -> None:
                 variants[label] = Segmenter(refine=ckpt)
         out["masks"] = {label: score_set(scenes, seg) for label, seg in variants.items()}
         out["trajectory"] = trajectory_accuracy(scenes)
+        if args.trajectory_count:
+            seed = args.seed + 500
+            generate(SynthConfig(count=args.trajectory_count, seed=seed, size=256), tmp / "traj", progress=False)
+            more = sorted(p for p in (tmp / "traj").glob("scene_*") if (p / "scene.json").is_file())
+            out["trajectory_large"] = {"set": f"autosweep synth {args.trajectory_count} --seed {seed} --size 256", **trajectory_accuracy(more)}
         if args.real.is_dir():
             out["real"] = real_photos(args.real, RESULTS / "recognition-real")
         if not args.skip_time:
@@ -203,6 +212,9 @@ def main() -> None:
         print(f"| {label} | {s['iou_mean']:.3f} | " + " | ".join(f"{s.get('iou_' + c, float('nan')):.3f}" for c in classes) + f" | {s['ap50_mean']:.3f} | {s['ap70_mean']:.3f} | {s['ap90_mean']:.3f} |")
     t = out["trajectory"]
     print(f"\ntrajectory classifier: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})")
+    if "trajectory_large" in out:
+        t = out["trajectory_large"]
+        print(f"trajectory classifier on {t['set']}: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})")
     for r in out.get("real", []):
         if r["status"] == "ok":
             print(f"| {r['photo']} | {r['size']} | {r['body_iou']:.3f} | {r['profile_iou']:.3f} | {r['model_iou']:.3f} | {r['parts']} |")

@@ -57,7 +57,13 @@ def _name(photo: Path) -> str:
     return stem if stem.isidentifier() else "model"
 
 
-def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Path, *, focal_px, fov_deg, size_mm, scores: dict | None, seconds: dict, print_options=None) -> ModelingResult:
+def _model(image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg, size_mm) -> ModelingResult:
+    focal, source = _focal(image, photo, focal_px, fov_deg)
+    result = model_from_masks(mask_set, focal_px=focal, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
+    return result if source is None else replace(result, focal_from=source)
+
+
+def _build_and_write(image: np.ndarray, mask_set: MaskSet, result: ModelingResult, out: Path, *, scores: dict | None, seconds: dict, print_options=None) -> ModelingResult:
     from PIL import Image
 
     from autosweep_cad.build import build_model
@@ -65,10 +71,6 @@ def _model_and_write(image: np.ndarray, mask_set: MaskSet, photo: Path, out: Pat
 
     from .preview import overlay
 
-    focal, source = _focal(image, photo, focal_px, fov_deg)
-    result = model_from_masks(mask_set, focal_px=focal, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
-    if source is not None:
-        result = replace(result, focal_from=source)
     t2 = time.perf_counter()
     model = build_model(result.graph)
     t3 = time.perf_counter()
@@ -113,7 +115,38 @@ def run_with_masks(
     if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
         raise MaskError(str(masks), f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}")
     seconds = {"read": time.perf_counter() - t0}
-    return _model_and_write(image, mask_set, photo, out, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm, scores=None, seconds=seconds, print_options=print_options)
+    result = _model(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm)
+    return _build_and_write(image, mask_set, result, out, scores=None, seconds=seconds, print_options=print_options)
+
+
+def _recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg, size_mm):
+    """The recognition half of :func:`run_photo`, photo to part graph, writing nothing:
+    (predicted masks, their scores, the modeling result, stage seconds)."""
+    t0 = time.perf_counter()
+    if image is None:
+        image = load_photo(photo)
+    t1 = time.perf_counter()
+    try:
+        seg = segmenter(refine)(image)
+    except NothingFoundError as err:
+        raise NothingFoundError(str(photo), err.what) from None
+    result = _model(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm)
+    return seg.masks, seg.scores, result, {"read": t1 - t0, **seg.seconds}
+
+
+def _recognize_beside_cad(photo: Path, **kw):
+    """:func:`_recognize` in a fresh worker process while this one imports the CAD side.
+
+    A cold start spends about 2 s importing torch and 3 s importing build123d (with
+    OpenCascade). Imports hold the GIL, so threads cannot overlap them; two processes on
+    two cores can. Errors come back as the same exceptions."""
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        pending = pool.apply_async(_recognize, (photo, None), kw)
+        import build123d  # noqa: F401  (warms the import the build below needs)
+
+        return pending.get()
 
 
 def run_photo(
@@ -125,20 +158,23 @@ def run_photo(
     size_mm: float = 100.0,
     refine: bool = True,
     print_options=None,
+    overlap_imports: bool = False,
 ) -> ModelingResult:
     """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
 
     Raises :class:`~autosweep_cad.errors.NothingFoundError` (``no part found``) when the
-    network finds no body, before anything is written.
+    network finds no body, before anything is written. ``overlap_imports`` (the CLI's
+    cold start): recognize in a worker process while this one imports build123d, when
+    neither is imported yet.
     """
-    t0 = time.perf_counter()
+    import sys
+
     check_output_dir(out)
     image = load_photo(photo)
-    t1 = time.perf_counter()
-    try:
-        seg = segmenter(refine)(image)
-    except NothingFoundError as err:
-        raise NothingFoundError(str(photo), err.what) from None
-    seconds = {"read": t1 - t0, **seg.seconds}
-    result = _model_and_write(image, seg.masks, photo, out, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm, scores=seg.scores, seconds=seconds, print_options=print_options)
-    return replace(result, warnings=(*seg.masks.warnings, *result.warnings))
+    kw = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg, "size_mm": size_mm}
+    if overlap_imports and not {"torch", "build123d"} & set(sys.modules):
+        masks, scores, result, seconds = _recognize_beside_cad(photo, **kw)
+    else:
+        masks, scores, result, seconds = _recognize(photo, image, **kw)
+    result = _build_and_write(image, masks, result, out, scores=scores, seconds=seconds, print_options=print_options)
+    return replace(result, warnings=(*masks.warnings, *result.warnings))

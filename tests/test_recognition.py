@@ -246,3 +246,21 @@ def test_shell_without_print_is_bad_input(tmp_path, capsys):
 
     assert main(["run", str(ROOT / "samples" / "mug.jpg"), "-o", str(tmp_path / "o"), "--shell", "2"]) == ExitCode.BAD_INPUT
     assert "--shell" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_path):
+    # A cold `autosweep run PHOTO` recognizes in a worker process while the CLI imports
+    # build123d. The worker's part graph must be the one the process itself makes, and
+    # its errors must come back as the same exceptions (exit 3, not a pickling failure).
+    from recognition.run import _recognize, _recognize_beside_cad
+
+    scene = _scene(tmp_path, style="photo", family="vase")
+    kw = {"refine": True, "focal_px": None, "fov_deg": None, "size_mm": 100.0}
+    here = _recognize(scene / "image.jpg", None, **kw)
+    there = _recognize_beside_cad(scene / "image.jpg", **kw)
+    assert there[2].graph.to_json() == here[2].graph.to_json()
+    assert there[1] == here[1]
+    wall = tmp_path / "wall.png"
+    Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
+    with pytest.raises(NothingFoundError, match="no part found"):
+        _recognize_beside_cad(wall, **kw)
