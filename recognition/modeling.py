@@ -55,7 +55,7 @@ from .profile_fit import (
 )
 from .sweep import FRAMES, SweptAxis, mask_run, section_points, sweep_axis
 
-__all__ = ["ModelingResult", "model_from_masks", "DEFAULT_SIZE_MM", "FOV_RANGE_DEG", "NothingFoundError"]
+__all__ = ["ModelingResult", "FittedParts", "fit_parts", "graph_from_fit", "model_from_masks", "DEFAULT_SIZE_MM", "FOV_RANGE_DEG", "NothingFoundError"]
 
 DEFAULT_SIZE_MM = 100.0
 #: A focal length from a rectangle's vanishing points is believed within this vertical FoV.
@@ -1131,20 +1131,26 @@ def _sweepable(part: Part, centres: np.ndarray) -> Part:
     return replace(part, trajectory=replace(part.trajectory, curve=CurveKind.LINE, points=(part.trajectory.points[0], part.trajectory.points[-1])))
 
 
-def model_from_masks(
-    masks: MaskSet,
-    *,
-    focal_px: float | None = None,
-    size_mm: float = DEFAULT_SIZE_MM,
-    name: str = "model",
-    classifier=None,
-) -> ModelingResult:
-    """The modeling stage: validated masks in, a validated part graph out.
+@dataclass(frozen=True)
+class FittedParts:
+    """The modeling stage up to its part graph: every part fitted in the camera frame.
 
-    ``classifier``: the straight/curved trajectory classifier
-    (:class:`recognition.trajectory_class.TrajectoryClassifier`, or anything with its
-    ``p_curved(body, profiles)``); None leaves the choice to the geometry.
-    """
+    The half of the stage that needs no CAD kernel (masks, numpy, the classifier); the
+    graph itself is checked against the kernel's sweep (:func:`graph_from_fit`). A cold
+    ``autosweep run`` fits in a worker process while the CLI imports the kernel."""
+
+    fitted: tuple
+    focal_px: float  # at the masks' full resolution
+    width: int
+    height: int
+    estimated: bool
+    warnings: tuple[str, ...]
+    seconds: dict
+
+
+def fit_parts(masks: MaskSet, *, focal_px: float | None = None, classifier=None) -> FittedParts:
+    """Labelling, classification, focal length and the fit of every part (see
+    :func:`model_from_masks`)."""
     t0 = time.perf_counter()
     full_w, full_h = masks.width, masks.height
     masks, work_scale = _downsample(masks, WORK_PX)
@@ -1162,14 +1168,37 @@ def model_from_masks(
     t_classify = time.perf_counter()
     f = estimate_focal(masks, labels, cx, cy) if estimated else float(focal_px) * work_scale
     t2 = time.perf_counter()
-    k = Intrinsics(f, cx, cy)
-    fitted = _fit_all(masks, labels, k, warnings, curved)
+    fitted = _fit_all(masks, labels, Intrinsics(f, cx, cy), warnings, curved)
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
     t3 = time.perf_counter()
+    seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2}
     # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
-    f = f / work_scale
-    graph = _to_graph(fitted, Intrinsics(f, full_w / 2, full_h / 2), full_w, full_h, size_mm, name, warnings)
-    t4 = time.perf_counter()
-    seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2, "graph": t4 - t3}
-    return ModelingResult(graph, f, "estimated" if estimated else "given", tuple(warnings), seconds)
+    return FittedParts(tuple(fitted), f / work_scale, full_w, full_h, estimated, tuple(warnings), seconds)
+
+
+def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: str = "model") -> ModelingResult:
+    """The fitted parts as a validated part graph, each sweep checked by the kernel."""
+    t0 = time.perf_counter()
+    warnings = list(fit.warnings)
+    k = Intrinsics(fit.focal_px, fit.width / 2, fit.height / 2)
+    graph = _to_graph(list(fit.fitted), k, fit.width, fit.height, size_mm, name, warnings)
+    seconds = {**fit.seconds, "graph": time.perf_counter() - t0}
+    return ModelingResult(graph, fit.focal_px, "estimated" if fit.estimated else "given", tuple(warnings), seconds)
+
+
+def model_from_masks(
+    masks: MaskSet,
+    *,
+    focal_px: float | None = None,
+    size_mm: float = DEFAULT_SIZE_MM,
+    name: str = "model",
+    classifier=None,
+) -> ModelingResult:
+    """The modeling stage: validated masks in, a validated part graph out.
+
+    ``classifier``: the straight/curved trajectory classifier
+    (:class:`recognition.trajectory_class.TrajectoryClassifier`, or anything with its
+    ``p_curved(body, profiles)``); None leaves the choice to the geometry.
+    """
+    return graph_from_fit(fit_parts(masks, focal_px=focal_px, classifier=classifier), size_mm=size_mm, name=name)

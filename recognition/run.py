@@ -20,7 +20,7 @@ from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.staging import check_output_dir, staged_dir
 
 from .masks import MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
-from .modeling import ModelingResult, model_from_masks
+from .modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
 
 __all__ = ["run_photo", "run_with_masks", "segmenter", "trajectory_classifier"]
 
@@ -57,9 +57,14 @@ def _name(photo: Path) -> str:
     return stem if stem.isidentifier() else "model"
 
 
-def _model(image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg, size_mm) -> ModelingResult:
+def _fit(image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg) -> tuple[FittedParts, str | None]:
+    """The modeling stage's fit (no CAD kernel needed), and where its focal came from."""
     focal, source = _focal(image, photo, focal_px, fov_deg)
-    result = model_from_masks(mask_set, focal_px=focal, size_mm=size_mm, name=_name(photo), classifier=trajectory_classifier())
+    return fit_parts(mask_set, focal_px=focal, classifier=trajectory_classifier()), source
+
+
+def _graph(fit: FittedParts, source: str | None, photo: Path, size_mm: float) -> ModelingResult:
+    result = graph_from_fit(fit, size_mm=size_mm, name=_name(photo))
     return result if source is None else replace(result, focal_from=source)
 
 
@@ -115,13 +120,16 @@ def run_with_masks(
     if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
         raise MaskError(str(masks), f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}")
     seconds = {"read": time.perf_counter() - t0}
-    result = _model(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm)
+    result = _graph(*_fit(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg), photo, size_mm)
     return _build_and_write(image, mask_set, result, out, scores=None, seconds=seconds, print_options=print_options)
 
 
-def _recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg, size_mm):
-    """The recognition half of :func:`run_photo`, photo to part graph, writing nothing:
-    (predicted masks, their scores, the modeling result, stage seconds)."""
+def _recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg):
+    """The recognition half of :func:`run_photo`, writing nothing: the photo's predicted
+    masks, their scores, the fitted parts, where the focal came from, stage seconds.
+
+    Nothing here needs the CAD kernel: the part graph, whose sweeps the kernel checks,
+    is made from the fitted parts by the caller."""
     t0 = time.perf_counter()
     if image is None:
         image = load_photo(photo)
@@ -130,8 +138,8 @@ def _recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px,
         seg = segmenter(refine)(image)
     except NothingFoundError as err:
         raise NothingFoundError(str(photo), err.what) from None
-    result = _model(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg, size_mm=size_mm)
-    return seg.masks, seg.scores, result, {"read": t1 - t0, **seg.seconds}
+    fit, source = _fit(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg)
+    return seg.masks, seg.scores, fit, source, {"read": t1 - t0, **seg.seconds}
 
 
 def _recognize_beside_cad(photo: Path, **kw):
@@ -144,7 +152,7 @@ def _recognize_beside_cad(photo: Path, **kw):
 
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         pending = pool.apply_async(_recognize, (photo, None), kw)
-        import build123d  # noqa: F401  (warms the import the build below needs)
+        import build123d  # noqa: F401  (warms the import the graph and the build need)
 
         return pending.get()
 
@@ -171,10 +179,11 @@ def run_photo(
 
     check_output_dir(out)
     image = load_photo(photo)
-    kw = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg, "size_mm": size_mm}
+    kw = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg}
     if overlap_imports and not {"torch", "build123d"} & set(sys.modules):
-        masks, scores, result, seconds = _recognize_beside_cad(photo, **kw)
+        masks, scores, fit, source, seconds = _recognize_beside_cad(photo, **kw)
     else:
-        masks, scores, result, seconds = _recognize(photo, image, **kw)
+        masks, scores, fit, source, seconds = _recognize(photo, image, **kw)
+    result = _graph(fit, source, photo, size_mm)
     result = _build_and_write(image, masks, result, out, scores=scores, seconds=seconds, print_options=print_options)
     return replace(result, warnings=(*masks.warnings, *result.warnings))

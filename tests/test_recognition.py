@@ -249,16 +249,19 @@ def test_shell_without_print_is_bad_input(tmp_path, capsys):
 
 
 def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_path):
-    # A cold `autosweep run PHOTO` recognizes in a worker process while the CLI imports
-    # build123d. The worker's part graph must be the one the process itself makes, and
-    # its errors must come back as the same exceptions (exit 3, not a pickling failure).
+    # A cold `autosweep run PHOTO` recognizes (segments and fits) in a worker process
+    # while the CLI imports build123d. The worker's fit must give the part graph the
+    # process itself makes, and its errors must come back as the same exceptions (exit 3,
+    # not a pickling failure).
     from recognition.run import _recognize, _recognize_beside_cad
 
     scene = _scene(tmp_path, style="photo", family="vase")
-    kw = {"refine": True, "focal_px": None, "fov_deg": None, "size_mm": 100.0}
+    from recognition.modeling import graph_from_fit
+
+    kw = {"refine": True, "focal_px": None, "fov_deg": None}
     here = _recognize(scene / "image.jpg", None, **kw)
     there = _recognize_beside_cad(scene / "image.jpg", **kw)
-    assert there[2].graph.to_json() == here[2].graph.to_json()
+    assert graph_from_fit(there[2]).graph.to_json() == graph_from_fit(here[2]).graph.to_json()
     assert there[1] == here[1]
     wall = tmp_path / "wall.png"
     Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
