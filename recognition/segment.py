@@ -28,7 +28,7 @@ __all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
 MAX_MASK_SIDE = 512
 #: Instances less confident than this are dropped. Chosen on the validation scenes
 #: (`python bench/calibrate_score.py`), never on real photos.
-MIN_SCORE = 0.2
+MIN_SCORE = 0.1
 #: Pass 2 runs when the object's box (grown by ZOOM_MARGIN on each side) is below this
 #: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it.
 ZOOM_BELOW = 0.7

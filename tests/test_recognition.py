@@ -167,9 +167,9 @@ def _scene(tmp_path: Path, *, style: str, family: str, size: int = 256) -> Path:
 
 
 #: The object's foreground IoU these tests require. The issue asks for 0.8; the shipped
-#: network reaches a mean mask IoU of 0.71 on the benchmark's held-out scenes (README,
+#: network reaches a mean mask IoU of 0.77 on the benchmark's held-out scenes (README,
 #: "Recognition benchmark"). On the fixed photo scene below it takes the bottle's cast
-#: shadow into the bottle's body (foreground IoU 0.51; the line drawing has 0.97), so the
+#: shadow into the bottle's body (foreground IoU 0.52; the line drawing has 0.975), so the
 #: bar is what it meets on these scenes, and a network that fails to segment fails it.
 MIN_FOREGROUND_IOU = 0.45
 
