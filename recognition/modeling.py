@@ -248,18 +248,29 @@ def _plane_candidates(a: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
     return [math.cos(t) * ref + math.sin(t) * side for t in np.radians(PLANE_TURNS_DEG)]
 
 
-def _lift(path2: np.ndarray, start: np.ndarray, normal: np.ndarray, k: Intrinsics) -> np.ndarray | None:
-    """The image path lifted onto the plane through ``start`` with ``normal``, or None
-    where a ray meets the plane behind the camera or too obliquely."""
+def _onto_plane(path2: np.ndarray, point: np.ndarray, normal: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """Where the rays through the image points ``path2`` meet the plane through ``point``
+    with ``normal`` (camera frame, unchecked)."""
     rays = k.ray(path2)
-    along = rays @ normal
+    return rays * ((normal @ point) / (rays @ normal))[:, None]
+
+
+def _image_step(k: Intrinsics, p: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The image direction (unnormalized) in which the point ``p`` moves along ``d``."""
+    q = k.project(np.array([p, p + d * 1e-3 * np.linalg.norm(p)]))
+    return q[1] - q[0]
+
+
+def _lift(path2: np.ndarray, start: np.ndarray, normal: np.ndarray, k: Intrinsics) -> np.ndarray | None:
+    """The image path lifted onto the plane through ``start`` with ``normal``, starting at
+    ``start``; None where a ray meets the plane behind the camera or too obliquely."""
+    rays = k.ray(path2)
     cos_min = math.sin(math.radians(PLANE_GRAZE_DEG))
-    if np.any(np.abs(along) < cos_min * np.linalg.norm(rays, axis=1)):
+    if np.any(np.abs(rays @ normal) < cos_min * np.linalg.norm(rays, axis=1)):
         return None
-    t = (normal @ start) / along
-    if np.any(t <= 0):
+    pts3 = _onto_plane(path2, start, normal, k)
+    if np.any(pts3[:, 2] <= 0):
         return None
-    pts3 = rays * t[:, None]
     pts3[0] = start
     return pts3
 
@@ -302,11 +313,9 @@ def _lift_in_best_plane(path2, start, normals, union, k, size0, half, *, capped_
         if score < best_score:
             best, best_score = (pts3, n), score
     if best is None:
-        rays = k.ray(path2)
-        n = normals[0]
-        pts3 = rays * ((n @ start) / (rays @ n))[:, None]
+        pts3 = _onto_plane(path2, start, normals[0], k)
         pts3[0] = start
-        best = (pts3, n)
+        best = (pts3, normals[0])
     pts3, n = best
     return sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end, inscribed_end=hold_end), n
 
@@ -336,8 +345,7 @@ def _rectify_axis(a: np.ndarray, start: np.ndarray, start2: np.ndarray, rest: np
         return a
     b /= np.linalg.norm(b)
     # The projection must point from the profile towards the body, not away.
-    p = k.project(np.array([start, start + b * 1e-3 * np.linalg.norm(start)]))
-    if (p[1] - p[0]) @ (target - start2) < 0:
+    if _image_step(k, start, b) @ (target - start2) < 0:
         b = -b
     if math.degrees(math.acos(np.clip(a @ b, -1, 1))) > RECTIFY_MAX_DEG:
         return a
@@ -482,8 +490,7 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
     if len(path2) < 4:
         return None
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
-    rays = k.ray(path2)
-    pts3 = rays * ((plane_n @ pc[0]) / (rays @ plane_n))[:, None]
+    pts3 = _onto_plane(path2, pc[0], plane_n, k)
     # Radius: half the mask width at the middle of the path, as a circle at that depth.
     mid = len(path2) // 2
     d2 = path2[min(mid + 1, len(path2) - 1)] - path2[mid - 1]
@@ -535,8 +542,8 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
     width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
     if max(off) <= max(COAXIAL_PX, COAXIAL_SHARE * width):
         for face, down in ((pc[-1], a), (pc[0], -a)):
-            q = k.project(np.array([face, face + down * 1e-3 * np.linalg.norm(face)]))
-            if (q[1] - q[0]) @ (p_bot - p_top) > 0 and np.linalg.norm(k.project(face[None])[0] - p_top) < np.linalg.norm(k.project(face[None])[0] - p_bot):
+            face2 = k.project(face[None])[0]
+            if _image_step(k, face, down) @ (p_bot - p_top) > 0 and np.linalg.norm(face2 - p_top) < np.linalg.norm(face2 - p_bot):
                 return _leg_between(body, parent, k, face, down, p_bot)
     r1, r2 = k.ray(np.array([p_top, p_bot]))
     # The part's axis lies in the plane through the camera and its image axis: there,
@@ -553,8 +560,7 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
         if d3 @ down < math.cos(math.radians(LEG_MAX_DEG)) or abs(a @ r1) < 1e-9:
             continue
         top = r1 * ((a @ face) / (a @ r1))
-        q = k.project(np.array([top, top + d3 * 1e-3 * np.linalg.norm(top)]))
-        if top[2] > 0 and (q[1] - q[0]) @ (p_bot - p_top) > 0:
+        if top[2] > 0 and _image_step(k, top, d3) @ (p_bot - p_top) > 0:
             break
     else:
         return None
@@ -681,8 +687,7 @@ def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitt
     ray_c = k.ray(centre2[None])[0]
     plane_n = -ray_c / np.linalg.norm(ray_c)
     anchor = ray_c * REFERENCE_DEPTH
-    rays = k.ray(path2)
-    pts3 = rays * ((plane_n @ anchor) / (rays @ plane_n))[:, None]
+    pts3 = _onto_plane(path2, anchor, plane_n, k)
     straight = axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
     if straight and square:
         return None

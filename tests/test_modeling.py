@@ -35,6 +35,14 @@ def _iou(a, b) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
 
+def _truth_and_surface(scene: Path):
+    """A synthetic scene's true part graph and 4000 points on its true surface."""
+    from recognition.evaluate import surface_samples
+
+    gt = np.load(scene / "gt.npz")
+    return load_graph(scene / "parts.json"), surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+
+
 def _cap_in_camera(graph, part) -> np.ndarray:
     """The top cap's centre of a straight upright part, in the camera frame."""
     from recognition.render import world_to_camera
@@ -313,12 +321,10 @@ def test_stacked_parts_are_placed_at_one_depth(tmp_path, seed, monkeypatch):
     # depth; touching parts must be brought to a common depth, or the model's parts come
     # out at unrelated scales (large 3D error although every silhouette fits).
     import recognition.modeling as modeling
-    from recognition.evaluate import chamfer_error, surface_samples
+    from recognition.evaluate import chamfer_error
 
     d = _scene(tmp_path, "lamp", seed)
-    truth = load_graph(d / "parts.json")
-    gt = np.load(d / "gt.npz")
-    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    truth, pts = _truth_and_surface(d)
 
     def error() -> float:
         res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
@@ -376,12 +382,10 @@ def test_table_legs_stand_under_the_top(tmp_path, seed, monkeypatch):
     # underside, parallel to its axis, each at its own corner, ending on one floor.
     import recognition.modeling as modeling
     from autosweep_cad.graph import CurveKind
-    from recognition.evaluate import chamfer_error, surface_samples
+    from recognition.evaluate import chamfer_error
 
     d = _scene(tmp_path, "table", seed)
-    truth = load_graph(d / "parts.json")
-    gt = np.load(d / "gt.npz")
-    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    truth, pts = _truth_and_surface(d)
 
     def fit():
         res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
@@ -428,13 +432,11 @@ def test_curved_axis_plane_is_found_not_assumed(tmp_path, monkeypatch):
     # plane whose lift gives the steadiest section sizes is nearer the truth here. (One
     # scene as a regression floor: the benchmark reports the spread over many.)
     import recognition.modeling as modeling
-    from recognition.evaluate import chamfer_error, surface_samples
+    from recognition.evaluate import chamfer_error
     from recognition.run import trajectory_classifier
 
     d = _scene(tmp_path, "horn", 1)
-    truth = load_graph(d / "parts.json")
-    gt = np.load(d / "gt.npz")
-    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    truth, pts = _truth_and_surface(d)
 
     def error() -> float:
         res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx, classifier=trajectory_classifier())
