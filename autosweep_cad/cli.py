@@ -170,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--families", type=lambda t: tuple(x.strip() for x in t.split(",") if x.strip()), default=(), metavar="LIST", help="comma-separated families (default: all)")
     p.add_argument("--supersample", type=int, default=1, help="antialiasing factor 1..4 (default 1)")
     p.add_argument("--no-clutter", dest="clutter", action="store_false", help="leave out distractor objects")
+    p.add_argument("--busy", action="store_true", help="frame scenes as real photos often are: close-ups the frame cuts, a second object beside the first")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)")
     _common(p)
     p.set_defaults(func=cmd_synth)
@@ -354,7 +355,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
     # The image side is imported only by the commands that use it.
     from recognition.synth.engine import SynthConfig, generate
 
-    cfg = SynthConfig(count=args.count, seed=args.seed, size=args.size, families=args.families, supersample=args.supersample, clutter=args.clutter, workers=args.workers).check()
+    cfg = SynthConfig(count=args.count, seed=args.seed, size=args.size, families=args.families, supersample=args.supersample, clutter=args.clutter, busy=args.busy, workers=args.workers).check()
     t0 = time.perf_counter()
     summaries = generate(cfg, args.out, progress=not args.quiet)
     dt = time.perf_counter() - t0

@@ -62,6 +62,7 @@ __all__ = [
     "straighten",
     "move",
     "rotate",
+    "place",
     "swap_profile",
     "duplicate",
     "delete",
@@ -630,6 +631,21 @@ def move(graph: PartGraph, name: str, offset: Sequence[float]) -> PartGraph:
     sub = _subtree(graph, name)
     new = {n: _affine(graph.part(n), np.eye(3), t) for n in sub}
     return _finish(_replace_parts(graph, new), sub, where)
+
+
+def place(graph: PartGraph, rotation: Sequence[Sequence[float]], offset: Sequence[float], *, prefix: str = "") -> PartGraph:
+    """The whole object moved rigidly, ``p -> rotation p + offset``, its parts renamed
+    ``prefix + name`` (to set a second object beside a first in one graph)."""
+    where = "place"
+    rot = np.asarray(rotation, dtype=float)
+    if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
+        raise BadInputError(where, "rotation must be a 3x3 proper rotation matrix")
+    t = _vec3(offset, where)
+    parts = []
+    for p in graph.parts:
+        moved = _affine(p, rot, t)
+        parts.append(replace(moved, name=prefix + p.name, parent=None if p.parent is None else prefix + p.parent))
+    return replace(graph, parts=tuple(parts)).validated()
 
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}

@@ -4,7 +4,9 @@ Single files are written to a temporary sibling and renamed into place. A comman
 writes a folder of files stages them all in a temporary folder beside the target and
 moves them in only after every file was written, so a failed run leaves no partial
 output and never replaces an earlier good file with a broken one. Files already in the
-target folder that the command does not write are left alone.
+target folder that the command does not write are left alone, except in the subfolders
+named as ``whole``: those hold one set (a run's ``masks/``), which a new run's set
+replaces entirely, so no stale member of an earlier set is read as part of the new one.
 """
 
 from __future__ import annotations
@@ -61,8 +63,9 @@ def check_output_dir(out: Path) -> Path:
 
 
 @contextmanager
-def staged_dir(out: Path) -> Iterator[Path]:
-    """Yield a temporary folder; on success its files replace those in ``out``."""
+def staged_dir(out: Path, *, whole: tuple[str, ...] = ()) -> Iterator[Path]:
+    """Yield a temporary folder; on success its files replace those in ``out`` (and each
+    subfolder named in ``whole`` that the stage holds replaces that subfolder)."""
     out = check_output_dir(Path(out)).absolute()
     base = _existing_ancestor(out.parent)
     try:
@@ -75,6 +78,19 @@ def staged_dir(out: Path) -> Iterator[Path]:
         if not out.exists():
             os.rename(stage, out)
             return
+        for name in whole:
+            new, old = stage / name, out / name
+            if new.is_dir() and old.exists():
+                # Set aside, then swapped in: a failure between leaves the old set, not none.
+                trash = Path(tempfile.mkdtemp(prefix=f".{name}.old-", dir=out))
+                os.rename(old, trash / name)
+                try:
+                    os.rename(new, old)
+                except OSError:
+                    os.rename(trash / name, old)
+                    raise
+                finally:
+                    shutil.rmtree(trash, ignore_errors=True)
         for src in sorted(stage.rglob("*")):
             if src.is_dir():
                 continue

@@ -2,19 +2,23 @@
 
     python bench/bench_recognition.py [--count 200] [--seed 3000] [--real ../shared/dev-real]
                                       [--ablation runs] [--skip-time] [--trajectory-count 1000]
+                                      [--busy-count 100]
 
 1. Held-out synthetic scenes (`autosweep synth COUNT --seed SEED`, a seed no network saw,
    made in a temporary folder): per-class mask IoU and instance mask AP at 0.5/0.7/0.9
    without refinement, with the shipped refinement, and with each ablation checkpoint
    found under ``--ablation`` (``runs/refine_*/refine.pt``: other inputs, plain convs);
    the trajectory classifier's accuracy on every visible body of the set, and on a
-   larger set of its own (``--trajectory-count`` scenes, seed SEED + 500; 0 skips it).
+   larger set of its own (``--trajectory-count`` scenes, seed SEED + 500; 0 skips it);
+   the shipped network on held-out busy scenes (``--busy-count``, seed SEED + 700,
+   ``autosweep synth --busy``: close-ups the frame cuts, a second object; 0 skips it).
 2. Real photos (``--real``, evaluation only): body and profile IoU of the predicted masks
    against the given ones, and the silhouette IoU of the fully automatic model; overlays
    go to bench/results/recognition-real/ (not committed: the photos are not ours).
 3. Time and memory on this CPU: GeoNet + refinement on a 512-px photo (warm, median of
-   10), peak RSS of a fresh process doing that, a warm ``run_photo`` and a cold
-   ``autosweep run`` from process start to finished files.
+   10), peak RSS of a fresh process doing that, a warm ``run_photo`` (median of 3) and a
+   cold ``autosweep run`` from process start to finished files (median of 3 fresh
+   processes; the file cache is warm after the first, as it is for a user's second run).
 
 Writes bench/results/recognition.json and prints the Markdown tables quoted in the README.
 """
@@ -40,21 +44,9 @@ sys.path.insert(0, str(ROOT))
 from recognition.masks import MaskClass, load_photo, read_masks
 from recognition.metrics import MaskScores, mask_iou
 from recognition.segment import Segmenter
-from recognition.synth.engine import SynthConfig, generate
+from recognition.synth.engine import SynthConfig, generate, scene_masks
 from recognition.weights import WEIGHTS_DIR
 
-
-
-def true_masks(scene: Path) -> list[tuple[MaskClass, np.ndarray]]:
-    """A synthetic scene's masks as they are: an occluded part can be in two pieces,
-    which ``read_masks`` (made for masks a user draws) refuses."""
-    from PIL import Image
-
-    out = []
-    for png in sorted((scene / "masks").glob("*.png")):
-        cls = MaskClass(png.stem.rsplit("_", 1)[0])
-        out.append((cls, np.asarray(Image.open(png)) >= 128))
-    return out
 
 
 def score_set(scenes: list[Path], seg: Segmenter) -> dict:
@@ -63,7 +55,7 @@ def score_set(scenes: list[Path], seg: Segmenter) -> dict:
     scores = MaskScores()
     for d in scenes:
         photo = load_photo(d / "image.jpg")
-        true = true_masks(d)
+        true = scene_masks(d)
         try:
             s = seg(photo)
             pred = [(i.cls, i.mask, s.scores[i.name]) for i in s.masks.instances]
@@ -155,16 +147,19 @@ def timing(photo512: Path, tmp: Path) -> dict:
         t = time.perf_counter()
         run_photo(photo512, tmp / f"warm{i + 1}")
         warm.append(time.perf_counter() - t)
-    t = time.perf_counter()
-    subprocess.run([str(Path(sys.executable).with_name("autosweep")), "run", str(photo512), "-o", str(tmp / "cold"), "-q"], check=True)
-    cold = time.perf_counter() - t
+    cold = []
+    for i in range(3):
+        t = time.perf_counter()
+        subprocess.run([str(Path(sys.executable).with_name("autosweep")), "run", str(photo512), "-o", str(tmp / f"cold{i}"), "-q"], check=True)
+        cold.append(time.perf_counter() - t)
     return {
         "photo": f"{img.shape[1]}x{img.shape[0]}",
         "inference_s_median": round(statistics.median(times), 3),
         "stage1_s_median": round(statistics.median(stage1), 3),
         "peak_rss_mb": round(peak, 1),
         "warm_run_s_median": round(statistics.median(warm), 3),
-        "cold_cli_s": round(cold, 3),
+        "cold_cli_s": round(statistics.median(cold), 3),
+        "cold_cli_s_all": [round(c, 3) for c in cold],
     }
 
 
@@ -178,6 +173,7 @@ def main() -> None:
     # The LeNet is cheap to run, and 200 scenes hold only about 300 bodies (a standard
     # error near 1.4 points at 94%): it is also measured on a larger set of its own.
     ap.add_argument("--trajectory-count", type=int, default=1000)
+    ap.add_argument("--busy-count", type=int, default=100)
     args = ap.parse_args()
     out: dict = {"set": f"autosweep synth {args.count} --seed {args.seed} --size 256"}
     with tempfile.TemporaryDirectory() as tmp:
@@ -196,6 +192,11 @@ def main() -> None:
             generate(SynthConfig(count=args.trajectory_count, seed=seed, size=256), tmp / "traj", progress=False)
             more = sorted(p for p in (tmp / "traj").glob("scene_*") if (p / "scene.json").is_file())
             out["trajectory_large"] = {"set": f"autosweep synth {args.trajectory_count} --seed {seed} --size 256", **trajectory_accuracy(more)}
+        if args.busy_count:
+            seed = args.seed + 700
+            generate(SynthConfig(count=args.busy_count, seed=seed, size=256, busy=True), tmp / "busy", progress=False)
+            busy = sorted(p for p in (tmp / "busy").glob("scene_*") if (p / "scene.json").is_file())
+            out["busy"] = {"set": f"autosweep synth {args.busy_count} --seed {seed} --size 256 --busy", **score_set(busy, variants["refined: prob + edge + contour (shipped)"])}
         if args.real.is_dir():
             out["real"] = real_photos(args.real, RESULTS / "recognition-real")
         if not args.skip_time:
@@ -210,6 +211,9 @@ def main() -> None:
     print("|---|" + "---:|" * (len(classes) + 4))
     for label, s in out["masks"].items():
         print(f"| {label} | {s['iou_mean']:.3f} | " + " | ".join(f"{s.get('iou_' + c, float('nan')):.3f}" for c in classes) + f" | {s['ap50_mean']:.3f} | {s['ap70_mean']:.3f} | {s['ap90_mean']:.3f} |")
+    if "busy" in out:
+        b = out["busy"]
+        print(f"\nshipped network on {b['set']}: mean IoU {b['iou_mean']:.3f}, AP@0.5 {b['ap50_mean']:.3f}, AP@0.7 {b['ap70_mean']:.3f}, AP@0.9 {b['ap90_mean']:.3f}")
     t = out["trajectory"]
     print(f"\ntrajectory classifier: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})")
     if "trajectory_large" in out:

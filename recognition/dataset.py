@@ -97,6 +97,34 @@ def open_cache(cache: Path) -> dict[str, np.ndarray]:
     return {k: np.load(cache / f"{k}.npy", mmap_mode="r") for k in CACHE_ARRAYS}
 
 
+class Stacked:
+    """Same-shaped arrays read as one along their first axis, without copying (memory
+    maps stay maps): several synthetic sets trained on as one."""
+
+    def __init__(self, arrays: list[np.ndarray]):
+        self.arrays = arrays
+        self.ends = np.cumsum([len(a) for a in arrays])
+
+    def __len__(self) -> int:
+        return int(self.ends[-1])
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        k = int(np.searchsorted(self.ends, i, side="right"))
+        return self.arrays[k][i - (int(self.ends[k - 1]) if k else 0)]
+
+
+def stack_caches(caches: list[dict[str, np.ndarray]]) -> dict:
+    """One cache over several (one is returned as it is)."""
+    if len(caches) == 1:
+        return caches[0]
+    shapes = {tuple(c["image"].shape[1:]) for c in caches}
+    if len(shapes) > 1:
+        raise ValueError(f"training sets of different image sizes cannot be stacked: {sorted(shapes)}")
+    return {k: Stacked([c[k] for c in caches]) for k in CACHE_ARRAYS}
+
+
 def instance_targets(inst: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Centre heat map (H, W) float32 and offsets (2, H, W) float32 (pixels, to the
     instance's centre of mass) for one instance map (H, W) (0 none, k > 0 instance)."""

@@ -526,9 +526,14 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
     if np.linalg.norm(a) < 1e-12:
         return None
     a /= np.linalg.norm(a)
+    e2 = k.project(pc[[0, -1]])
     ends = _straight_ends(body.mask)
     if ends is None:
-        return None
+        # Not a bar, but maybe a wide part centred on the parent's axis (a lamp's shade
+        # over its base, seen without its rim): it carries that axis on as a stem does.
+        ends = _coaxial_ends(body.mask, e2)
+        if ends is None:
+            return None
     gap = distance_transform_edt(~parent.body.mask)
     h, w = gap.shape
     near = [gap[min(max(int(p[1]), 0), h - 1), min(max(int(p[0]), 0), w - 1)] for p in ends]
@@ -536,7 +541,6 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
     # On the parent's image axis (a lamp's stem under its shade) it is the parent's axis
     # carried on, from the centre of the face it leaves; only a part off that line (a
     # table's leg) is placed by where it meets the parent's outline.
-    e2 = k.project(pc[[0, -1]])
     line = (e2[1] - e2[0]) / max(np.linalg.norm(e2[1] - e2[0]), 1e-12)
     off = [abs(float(np.cross(line, p - e2[0]))) for p in (p_top, p_bot)]
     width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
@@ -544,7 +548,7 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
         for face, down in ((pc[-1], a), (pc[0], -a)):
             face2 = k.project(face[None])[0]
             if _image_step(k, face, down) @ (p_bot - p_top) > 0 and np.linalg.norm(face2 - p_top) < np.linalg.norm(face2 - p_bot):
-                return _leg_between(body, parent, k, face, down, p_bot)
+                return _coaxial_leg(body, parent, k, face, down, p_top, p_bot)
     r1, r2 = k.ray(np.array([p_top, p_bot]))
     # The part's axis lies in the plane through the camera and its image axis: there,
     # the direction nearest the parent's axis (a thin parent's own axis is a few degrees
@@ -578,6 +582,38 @@ STRAIGHT_FILL = 0.65
 STRAIGHT_ELONGATION = 2.0
 
 
+def _coaxial_ends(mask: np.ndarray, axis2: np.ndarray) -> np.ndarray | None:
+    """The two ends (2, 2) of a body's extent along the parent's image axis ``axis2``
+    (2, 2) when the body is centred on that line, else None.
+
+    Centred: across each slice square to the line, the mask's middle lies within
+    :data:`COAXIAL_SHARE` of its half-width of the line, in most slices."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 10:
+        return None
+    line = axis2[1] - axis2[0]
+    if np.linalg.norm(line) < 1e-9:
+        return None
+    line = line / np.linalg.norm(line)
+    rel = np.column_stack([xs, ys]) + 0.5 - axis2[0]
+    along, across = rel @ line, rel @ np.array([-line[1], line[0]])
+    t = np.floor(along).astype(int)
+    t -= t.min()
+    lo = np.full(t.max() + 1, np.inf)
+    hi = np.full(t.max() + 1, -np.inf)
+    np.minimum.at(lo, t, across)
+    np.maximum.at(hi, t, across)
+    seen = np.isfinite(lo)
+    mid, half = 0.5 * (lo[seen] + hi[seen]), 0.5 * (hi[seen] - lo[seen]) + 0.5
+    if np.mean(np.abs(mid) <= np.maximum(COAXIAL_PX, COAXIAL_SHARE * half)) < COAXIAL_SLICES:
+        return None
+    return axis2[0] + np.outer([along.min(), along.max()], line)
+
+
+#: ... in this share of the slices along the line.
+COAXIAL_SLICES = 0.8
+
+
 def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
     """The two ends (2, 2) of a straight bar's image axis, or None if the mask is no bar.
 
@@ -596,12 +632,56 @@ def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
     return np.array([c + along.min() * vt[0], c + along.max() * vt[0]])
 
 
+def _coaxial_leg(body: Instance, parent: _Fitted, k: Intrinsics, face: np.ndarray, down: np.ndarray, p_top: np.ndarray, p_bot: np.ndarray) -> _Fitted | None:
+    """A part carrying its parent's axis on from the end face ``face`` along ``down``,
+    its mask running from ``p_top`` to ``p_bot`` along the parent's image axis.
+
+    It starts where its mask does: at the face for a stem, beyond it for a part held off
+    the face (a shade over a lamp's base, its own stem between). A round part's mask runs
+    past its axis's ends by the depth of the end caps' ellipses, so the axis is drawn in
+    by that much at a free end (as :func:`_straight_sweep` does for a profile's far end)."""
+    span = p_bot - p_top
+    u2 = span / max(float(np.linalg.norm(span)), 1e-12)
+    held_off = _reach(k, face, down, p_top) > 0
+    leg = _leg_between(body, parent, k, face + down * _reach(k, face, down, p_top), down, p_bot)
+    if leg is None or not body.cls.is_cylinder:
+        return leg
+    for _ in range(2):  # the caps' sizes and the ends' places depend on each other
+        near, far = (_cap_depth_px(k, leg, end, out) for end, out in ((0, -u2), (-1, u2)))
+        top = p_top + u2 * near if held_off else p_top
+        if float(np.linalg.norm(span)) - near * held_off - far < 0.3 * float(np.linalg.norm(span)):
+            break  # caps as deep as the part is long: keep the mask's ends
+        again = _leg_between(body, parent, k, face + down * _reach(k, face, down, top), down, p_bot - u2 * far)
+        if again is None:
+            break
+        leg = again
+    return leg
+
+
+def _cap_depth_px(k: Intrinsics, leg: _Fitted, end: int, outward: np.ndarray) -> float:
+    """How far (pixels) the round section at axis end ``end`` (0 or -1) reaches past that
+    end's image along ``outward``, sized as the frames a fifth of the way in are (the end
+    frames see the cap's arc, not the sides)."""
+    sw = leg.swept
+    n = len(sw.sizes)
+    inner = sw.sizes[int(0.2 * (n - 1))] if end == 0 else sw.sizes[int(0.8 * (n - 1))]
+    c = sw.centres[end]
+    sec = k.project(c + inner * (section_points(c, sw.tangents[end], leg.ref, None) - c))
+    return max(0.0, float(((sec - k.project(c[None])[0]) @ outward).max()))
+
+
+def _reach(k: Intrinsics, origin: np.ndarray, d: np.ndarray, p2: np.ndarray) -> float:
+    """How far (mm, >= 0) along the 3D line ``origin + t d`` the point lies whose image is
+    nearest the pixel ``p2``."""
+    ts = np.linspace(0.0, 4.0 * float(np.linalg.norm(origin)), 4000)
+    proj = k.project(origin + np.outer(ts, d))
+    return float(ts[np.argmin(np.linalg.norm(proj - p2, axis=1))])
+
+
 def _leg_between(body: Instance, parent: _Fitted, k: Intrinsics, top: np.ndarray, d3: np.ndarray, p_bot: np.ndarray) -> _Fitted | None:
     """The straight part from ``top`` along ``d3`` to the point that projects nearest
     ``p_bot``, with sections sized to the body's mask."""
-    ts = np.linspace(0.0, 4.0 * float(np.linalg.norm(top)), 4000)
-    proj = k.project(top + np.outer(ts, d3))
-    length = float(ts[np.argmin(np.linalg.norm(proj - p_bot, axis=1))])
+    length = _reach(k, top, d3, p_bot)
     if length <= 0:
         return None
     foot = top + d3 * length
@@ -768,12 +848,18 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
             fitted[body.name] = _fit_body(body, prof, union, k, (curved or {}).get(body.name))
         except BadInputError as err:  # a degenerate profile: model the body without it
             warnings.append(f"{err}; {body.name} modeled as a profile-less part")
-    for body in masks.bodies:
-        if body.name in fitted:
-            continue
+    pending = [b for b in masks.bodies if b.name not in fitted]
+    reach = _Gaps()
+    while pending:
+        # Labelled attachments first, then the nearest to what is fitted: a part reached
+        # only through another (a lamp's shade over its stem) waits for that one and can
+        # then hang from it.
+        body = min(pending, key=lambda b: (labels.parent_of.get(b.name) is None, reach.nearest(b, fitted)[1]))
+        pending.remove(body)
         parent = labels.parent_of.get(body.name)
         if parent is None:
-            parent = _nearest_fitted(body, fitted, masks.height)
+            name, gap = reach.nearest(body, fitted)
+            parent = name if gap <= NEAR_SHARE * masks.height else None
         if parent is None or parent not in fitted:
             if body.cls.is_cylinder:
                 side, how = _fit_side_view(body, k), "seen from the side (round sections)"
@@ -785,7 +871,7 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
                 if side is None:
                     side, how = _fit_box_side(body, k), "a box with its top edge-on"
             if side is None:
-                warnings.append(f"{body.name}: no profile and no body within 3% of the image height; skipped")
+                warnings.append(f"{body.name}: no profile and no body within {NEAR_SHARE:.0%} of the image height; skipped")
             else:
                 warnings.append(f"{body.name}: no visible profile; modeled as {how}")
                 fitted[body.name] = side
@@ -879,15 +965,28 @@ def _place_by_contact(fitted: dict[str, _Fitted], unions: dict[str, np.ndarray],
         todo.remove(g)
 
 
-def _nearest_fitted(body: Instance, fitted: dict[str, _Fitted], height: int) -> str | None:
-    from scipy.ndimage import distance_transform_edt
+#: A profile-less body hangs from the nearest fitted part within this share of the image
+#: height (else it is modeled on its own, seen from the side).
+NEAR_SHARE = 0.03
 
-    if not fitted:
-        return None
-    dist = distance_transform_edt(~body.mask)
-    gaps = {name: float(dist[f.body.mask].min()) for name, f in fitted.items()}
-    name = min(gaps, key=gaps.get)
-    return name if gaps[name] <= 0.03 * height else None
+
+class _Gaps:
+    """Pixel gaps from bodies to fitted parts, each body's distance map made once."""
+
+    def __init__(self) -> None:
+        self.dist: dict[str, np.ndarray] = {}
+
+    def nearest(self, body: Instance, fitted: dict[str, _Fitted]) -> tuple[str | None, float]:
+        from scipy.ndimage import distance_transform_edt
+
+        if not fitted:
+            return None, math.inf
+        if body.name not in self.dist:
+            self.dist[body.name] = distance_transform_edt(~body.mask)
+        dist = self.dist[body.name]
+        gaps = {name: float(dist[f.body.mask].min()) for name, f in fitted.items()}
+        name = min(gaps, key=gaps.get)
+        return name, gaps[name]
 
 
 # ----------------------------------------------------------------------------- silhouettes

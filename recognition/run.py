@@ -79,7 +79,7 @@ def _build_and_write(image: np.ndarray, mask_set: MaskSet, result: ModelingResul
     t2 = time.perf_counter()
     model = build_model(result.graph)
     t3 = time.perf_counter()
-    with staged_dir(out) as stage:
+    with staged_dir(out, whole=("masks",)) as stage:
         write_into(model, stage, photo=image)  # model.glb textured from the photo
         Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(stage / "overlay.png", compress_level=1)
         write_masks(mask_set, stage / "masks")
@@ -152,7 +152,17 @@ def _recognize_beside_cad(photo: Path, **kw):
 
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         pending = pool.apply_async(_recognize, (photo, None), kw)
-        import build123d  # noqa: F401  (warms the import the graph and the build need)
+        # Everything the graph, the build and the writers import, while the worker
+        # segments (build123d alone finishes first, and this process would then wait).
+        import build123d  # noqa: F401
+        import trimesh  # noqa: F401
+        from PIL import PngImagePlugin  # noqa: F401
+
+        import autosweep_cad.build  # noqa: F401
+        import autosweep_cad.export  # noqa: F401
+        import autosweep_cad.texture  # noqa: F401
+
+        from . import preview  # noqa: F401
 
         return pending.get()
 

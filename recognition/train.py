@@ -36,8 +36,9 @@ TASKS = ("geonet", "refine", "trajectory")
 @dataclass(frozen=True)
 class TrainConfig:
     task: str = "geonet"
-    #: `autosweep synth` folders to train on and to validate on (a different seed).
-    train_set: str = "data/train"
+    #: `autosweep synth` folders to train on (one, or a list trained on as one) and to
+    #: validate on (a different seed).
+    train_set: str | list[str] = "data/train"
     val_set: str = "data/val"
     #: Where the packed array caches go (one subfolder per set).
     cache_dir: str = "data/cache"
@@ -65,6 +66,9 @@ class TrainConfig:
     #: A checkpoint to start from (training goes on from its weights with a fresh
     #: schedule); its provenance is kept in the new one's.
     init: str = ""
+    #: Stop after this many steps of the ``steps``-long schedule (0: at its end), with
+    #: the checkpoint of that step: a run cut short reproduced as it was.
+    stop_after: int = 0
 
     def check(self) -> TrainConfig:
         if self.task not in TASKS:
@@ -74,6 +78,11 @@ class TrainConfig:
                 raise BadInputError(name, f"must be > 0 (got {getattr(self, name)})")
         if not (0 < self.lr < 1):
             raise BadInputError("lr", f"must be within (0, 1) (got {self.lr})")
+        if not 0 <= self.stop_after <= self.steps:
+            raise BadInputError("stop_after", f"must be within 0..steps (got {self.stop_after})")
+        sets = [self.train_set] if isinstance(self.train_set, str) else self.train_set
+        if not isinstance(sets, list) or not sets or not all(isinstance(s, str) and s for s in sets):
+            raise BadInputError("train_set", f"must be a folder or a non-empty list of folders (got {self.train_set!r})")
         return self
 
 
@@ -89,10 +98,12 @@ class Job:
 
     def _caches(self) -> tuple[dict, dict]:
         """The packed training and validation sets (packed on first use)."""
-        from .dataset import build_cache
+        from .dataset import build_cache, stack_caches
 
         root = Path(self.cfg.cache_dir)
-        return build_cache(Path(self.cfg.train_set), root / Path(self.cfg.train_set).name), build_cache(Path(self.cfg.val_set), root / Path(self.cfg.val_set).name)
+        sets = [self.cfg.train_set] if isinstance(self.cfg.train_set, str) else list(self.cfg.train_set)
+        train = stack_caches([build_cache(Path(s), root / Path(s).name) for s in sets])
+        return train, build_cache(Path(self.cfg.val_set), root / Path(self.cfg.val_set).name)
 
     def _optimizer(self):
         import torch
@@ -208,12 +219,13 @@ def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict
 
     from tqdm import tqdm
 
-    bar = tqdm(total=cfg.steps, desc=f"train {cfg.task}", unit="step", disable=not progress)
+    bar = tqdm(total=cfg.stop_after or cfg.steps, desc=f"train {cfg.task}", unit="step", disable=not progress)
     t0 = time.perf_counter()
     metrics: dict = {}
     sums: dict[str, float] = {}
+    last = cfg.stop_after or cfg.steps
     for step, batch in enumerate(job.batches()):
-        if step >= cfg.steps:
+        if step >= last:
             break
         lr = cfg.lr * _schedule(step, cfg)
         for g in job.optimizer.param_groups:
@@ -227,7 +239,7 @@ def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict
             log.write(row)
             bar.set_postfix(loss=f"{row['loss']:.3f}")
             sums = {}
-        if (step + 1) % cfg.eval_every == 0 or step + 1 == cfg.steps:
+        if (step + 1) % cfg.eval_every == 0 or step + 1 == last:
             metrics = job.evaluate()
             seconds = time.perf_counter() - t0
             log.write({"step": step + 1, "seconds": round(seconds, 1), "eval": metrics})

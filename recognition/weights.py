@@ -155,7 +155,11 @@ def provenance_table() -> str:
             init = init.get("init")
         lines.append(
             f"| `{name}` | {path.stat().st_size / 2**20:.2f} | {steps} | {seconds / 60:.0f} min | "
-            f"{made} (data: `{cfg.get('train_set')}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
+            f"{made} (data: `{_sets(cfg.get('train_set'))}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
         )
     lines += ["", "The data: `autosweep synth 5000 -o data/train --seed 1000` and `autosweep synth 300 -o data/val --seed 2000`.", ""]
     return "\n".join(lines)
+
+
+def _sets(train_set) -> str:
+    return train_set if isinstance(train_set, str) or train_set is None else " + ".join(train_set)

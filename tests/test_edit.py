@@ -201,6 +201,16 @@ def test_move_and_rotate_carry_the_subtree(mug):
     assert tilt.part("body_0") == mug.part("body_0")
 
 
+def test_place_moves_the_whole_object_rigidly_and_renames_it(mug):
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 degrees about z
+    p = E.place(mug, turn, (100, 0, 0), prefix="other_")
+    assert p.names == ("other_body_0", "other_handle_0") and p.part("other_handle_0").parent == "other_body_0"
+    assert p.part("other_handle_0").trajectory.points[0] == pytest.approx((100, 36, 76), abs=1e-9)
+    assert volume(p, "other_handle_0") == pytest.approx(volume(mug, "handle_0"), rel=1e-6)
+    with pytest.raises(BadInputError, match="proper rotation"):
+        E.place(mug, np.diag([1.0, 1.0, -1.0]), (0, 0, 0))
+
+
 def test_duplicate_delete_add(mug):
     d = E.duplicate(mug, "handle_0", "handle_1", offset=(0, 0, 5))
     assert d.names == ("body_0", "handle_0", "handle_1")

@@ -399,6 +399,35 @@ def test_table_legs_stand_under_the_top(tmp_path, seed, monkeypatch):
     assert as_legs < 0.02 and as_legs < 0.5 * as_handles
 
 
+@pytest.mark.parametrize("seed", [1, 3])
+def test_a_shade_without_its_rim_carries_the_base_axis_on(tmp_path, seed, monkeypatch):
+    # A lamp whose shade shows no rim (a network often misses a thin one): the shade is
+    # a wide profile-less body centred on the base's axis. It is modeled as that axis
+    # carried on past the stem, not as a handle lifted along its skeleton.
+    import recognition.modeling as modeling
+    from autosweep_cad.graph import CurveKind
+    from recognition.evaluate import chamfer_error
+
+    d = _scene(tmp_path, "lamp", seed)
+    meta = json.loads((d / "scene.json").read_text())
+    for e in meta["instances"]:
+        if e["file"] and e["part"] == "shade_0" and e["class"].endswith("_profile"):
+            (d / e["file"]).unlink()
+    truth, pts = _truth_and_surface(d)
+    masks = read_masks(d / "masks")
+
+    def fit():
+        res = model_from_masks(masks, focal_px=truth.camera.fx)
+        return res.graph, _iou(model_silhouette(res.graph), _union(masks)), chamfer_error(res.graph, pts, np.random.default_rng(0))
+
+    graph, iou, err = fit()
+    shade = max((p for p in graph.parts if p.parent is not None), key=lambda p: max(p.scales) * p.profile.radius)
+    assert shade.name.startswith("leg_") and shade.trajectory.curve is CurveKind.LINE
+    monkeypatch.setattr(modeling, "_coaxial_ends", lambda *a, **k: None)
+    _, iou_handle, err_handle = fit()
+    assert iou >= 0.88 and iou >= iou_handle + 0.1 and err <= 1.1 * err_handle
+
+
 def test_bent_bar_without_profile_is_swept_not_boxed(tmp_path):
     # A bent bar seen from the side shows no end face. The classifier calls it curved,
     # so it is swept along its skeleton with square sections instead of being boxed.

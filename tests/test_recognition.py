@@ -120,6 +120,19 @@ def test_shipped_weights_match_their_checksums_and_provenance(name):
     assert data["provenance"]["steps"] > 0 and data["provenance"]["metrics"]
 
 
+def test_stacked_caches_read_as_one_set():
+    from recognition.dataset import Stacked, stack_caches
+
+    a = {k: np.arange(3 * 2).reshape(3, 2) for k in ("image", "body", "profile", "classes", "curved")}
+    b = {k: 100 + np.arange(2 * 2).reshape(2, 2) for k in a}
+    s = stack_caches([a, b])
+    assert isinstance(s["image"], Stacked) and len(s["image"]) == 5
+    assert s["body"][2].tolist() == [4, 5] and s["body"][3].tolist() == [100, 101] and s["body"][4].tolist() == [102, 103]
+    with pytest.raises(IndexError):
+        s["body"][5]
+    assert stack_caches([a]) is a
+
+
 def test_missing_corrupt_and_foreign_weights_fail_clearly(tmp_path):
     with pytest.raises(WeightsError, match="not found"):
         load_checkpoint(tmp_path / "nope.pt", GEONET_FORMAT)
@@ -166,36 +179,61 @@ def _scene(tmp_path: Path, *, style: str, family: str, size: int = 256) -> Path:
     raise AssertionError(f"no {style} scene in 200 seeds")
 
 
-#: The object's foreground IoU these tests require. The issue asks for 0.8; the shipped
-#: network reaches a mean mask IoU of 0.77 on the benchmark's held-out scenes (README,
-#: "Recognition benchmark"). On the fixed photo scene below it takes the bottle's cast
-#: shadow into the bottle's body (foreground IoU 0.52; the line drawing has 0.975), so the
-#: bar is what it meets on these scenes, and a network that fails to segment fails it.
-MIN_FOREGROUND_IOU = 0.45
+def _first_scenes(tmp: Path) -> list[tuple[str, str, Path]]:
+    """The first photo and the first line drawing of every family at seed 4242: a fixed set
+    that nobody picked by looking at the network's answers."""
+    from recognition.synth.families import FAMILIES
+
+    found = []
+    for family in FAMILIES:
+        for style in ("photo", "sketch"):
+            (tmp / f"{family}_{style}").mkdir()
+            found.append((family, style, _scene(tmp / f"{family}_{style}", style=style, family=family)))
+    return found
 
 
-def _check_against_truth(scene: Path) -> None:
+@pytest.fixture(scope="module")
+def generated_scores(tmp_path_factory) -> list[dict]:
+    """The shipped network on the fixed set: per scene, the object's foreground IoU and the
+    mean over true instances of the best same-class predicted IoU."""
     from recognition.run import segmenter
+    from recognition.synth.engine import scene_masks
 
-    photo = load_photo(scene / "image.jpg")
-    seg = segmenter(True)(photo)
-    truth = read_masks(scene / "masks")
-    true_fg = np.any([i.mask for i in truth.bodies], 0)
-    pred_fg = np.any([i.mask for i in seg.masks.bodies], 0)
-    assert mask_iou(pred_fg, true_fg) >= MIN_FOREGROUND_IOU
-    # The largest true body is found, with its class.
-    t = max(truth.bodies, key=lambda i: i.area)
-    best = max((mask_iou(p.mask, t.mask) for p in seg.masks.bodies if p.cls is t.cls), default=0.0)
-    assert best >= 0.4, t.name
-    assert set(seg.scores) == {i.name for i in seg.masks.instances}
-
-
-def test_segments_a_generated_photo(tmp_path):
-    _check_against_truth(_scene(tmp_path, style="photo", family="bottle"))
+    segment = segmenter(True)
+    rows = []
+    for family, style, scene in _first_scenes(tmp_path_factory.mktemp("scenes")):
+        seg = segment(load_photo(scene / "image.jpg"))
+        truth = scene_masks(scene)
+        true_fg = np.any([m for c, m in truth if c.is_body], 0)
+        pred_fg = np.any([i.mask for i in seg.masks.bodies], 0)
+        best = [max((mask_iou(p.mask, m) for p in seg.masks.instances if p.cls is c), default=0.0) for c, m in truth]
+        assert set(seg.scores) == {i.name for i in seg.masks.instances}
+        rows.append({"family": family, "style": style, "foreground": mask_iou(pred_fg, true_fg), "instances": float(np.mean(best))})
+    return rows
 
 
-def test_segments_a_line_drawing(tmp_path):
-    _check_against_truth(_scene(tmp_path, style="sketch", family="bottle"))
+#: The issue's bar: IoU >= 0.8 against the ground truth of generated scenes. It is held by
+#: the mean over the fixed set, for photos and for line drawings each (the shipped network
+#: gives about 0.81 and 0.94; a bottle's cast shadow or a bent bar's dark side still pull
+#: single photo scenes to 0.3-0.5, see README "Recognition benchmark").
+MIN_FOREGROUND_IOU = 0.8
+#: Instances are harder: each true mask against its best same-class prediction (the
+#: shipped network: about 0.71 over the set; the benchmark's AP@0.7 is 0.47).
+MIN_INSTANCE_IOU = 0.6
+
+
+@pytest.mark.parametrize("style", ["photo", "sketch"])
+def test_segments_generated_scenes_against_their_truth(generated_scores, style):
+    rows = [r for r in generated_scores if r["style"] == style]
+    assert len(rows) == len(generated_scores) // 2
+    assert np.mean([r["foreground"] for r in rows]) >= MIN_FOREGROUND_IOU
+    assert np.mean([r["instances"] for r in rows]) >= MIN_INSTANCE_IOU
+
+
+def test_segments_every_family_somewhere(generated_scores):
+    # No family is lost outright: in each, the photo or the drawing has most of the object.
+    for family in {r["family"] for r in generated_scores}:
+        assert max(r["foreground"] for r in generated_scores if r["family"] == family) >= 0.75, family
 
 
 def test_run_photo_writes_masks_model_and_overlay(tmp_path, capsys):
@@ -227,6 +265,26 @@ def test_segmenter_raises_nothing_found_directly():
 
     with pytest.raises(NothingFoundError, match="no part found"):
         segmenter(True)(np.full((128, 128, 3), 200, np.uint8))
+
+
+def test_a_second_run_into_the_same_folder_replaces_its_masks_as_a_set(tmp_path):
+    # OUT/masks/ is a --masks folder: a run that finds fewer instances than the run before
+    # must not leave the earlier run's extra mask files in it. Other files are kept.
+    import shutil
+
+    from helpers import ROOT
+
+    out = tmp_path / "out"
+    photo = ROOT / "samples" / "mug.jpg"
+    assert main(["run", str(photo), "--masks", str(ROOT / "samples" / "mug_masks"), "-o", str(out), "-q"]) == ExitCode.OK
+    assert len(read_masks(out / "masks").instances) == 3
+    (out / "notes.txt").write_text("mine")
+    fewer = tmp_path / "fewer"
+    shutil.copytree(ROOT / "samples" / "mug_masks", fewer)
+    (fewer / "cylinder_body_1.png").unlink()  # no handle this time
+    assert main(["run", str(photo), "--masks", str(fewer), "-o", str(out), "-q"]) == ExitCode.OK
+    assert sorted(p.name for p in (out / "masks").iterdir()) == ["cylinder_body_0.png", "cylinder_profile_0.png"]
+    assert (out / "notes.txt").read_text() == "mine" and not list(out.glob(".*"))
 
 
 def test_run_with_print_writes_a_sliceable_print_beside_the_model(tmp_path):
@@ -267,3 +325,49 @@ def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_pa
     Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
     with pytest.raises(NothingFoundError, match="no part found"):
         _recognize_beside_cad(wall, **kw)
+
+
+# --- training ---------------------------------------------------------------------------
+
+
+def test_training_on_two_sets_stops_where_told_and_records_it(tmp_path):
+    # A few steps of a tiny GeoNet on two tiny sets: the checkpoint and the log come
+    # out, the run stops at stop_after within its longer schedule, and the provenance
+    # says how far it went and on what.
+    from recognition.synth.engine import generate
+    from recognition.train import load_config, train
+
+    generate(SynthConfig(count=3, seed=1, size=64, workers=1), tmp_path / "a", progress=False)
+    generate(SynthConfig(count=2, seed=2, size=64, workers=1, busy=True), tmp_path / "b", progress=False)
+    generate(SynthConfig(count=2, seed=3, size=64, workers=1), tmp_path / "v", progress=False)
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(
+        f'train_set = ["{tmp_path / "a"}", "{tmp_path / "b"}"]\nval_set = "{tmp_path / "v"}"\ncache_dir = "{tmp_path / "cache"}"\n'
+        f'out = "{tmp_path / "run"}"\nsteps = 6\nstop_after = 3\nbatch = 2\ncrop = 64\nwarmup = 1\nlog_every = 1\neval_every = 100\n'
+        "eval_images = 2\nthreads = 1\nworkers = 0\n[net]\ninput_size = 64\nwidths = [4, 4, 4, 4, 4]\nblocks = [1, 1, 1, 1, 1]\ndecoder = 4\n"
+    )
+    cfg = load_config(toml)
+    metrics = train(cfg, progress=False)
+    assert "iou_mean" in metrics
+    ckpt = load_checkpoint(tmp_path / "run" / "geonet.pt", GEONET_FORMAT)
+    assert ckpt["provenance"]["steps"] == 3 and ckpt["provenance"]["config"]["train_set"] == [str(tmp_path / "a"), str(tmp_path / "b")]
+    rows = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "loss" in r] == [1, 2, 3]
+    # Both training sets were packed (and the validation set), each in its own cache.
+    assert {d.name: json.loads((d / "cache.json").read_text())["count"] for d in (tmp_path / "cache").iterdir()} == {"a": 3, "b": 2, "v": 2}
+
+
+def test_training_config_mistakes_are_named(tmp_path):
+    from autosweep_cad.errors import BadInputError
+    from recognition.train import load_config
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("steps = 10\nstop_after = 11\n")
+    with pytest.raises(BadInputError, match="stop_after"):
+        load_config(bad)
+    bad.write_text("train_set = []\n")
+    with pytest.raises(BadInputError, match="train_set"):
+        load_config(bad)
+    bad.write_text("stepz = 3\n")
+    with pytest.raises(BadInputError, match="unknown config key"):
+        load_config(bad)

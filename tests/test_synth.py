@@ -148,3 +148,78 @@ def test_bad_config_is_refused():
         SynthConfig(count=1, families=("spaceship",)).check()
     with pytest.raises(BadInputError, match="N: must be at least 1"):
         SynthConfig(count=0).check()
+
+
+def _busy(seed: int, size: int = SIZE):
+    from recognition.synth.scene import make_scene
+
+    return make_scene(seed, size, None, busy=True)
+
+
+def test_busy_scenes_annotate_a_second_object_clear_of_the_first(tmp_path):
+    from scipy.spatial import cKDTree
+
+    from autosweep_cad.mesh import mesh_part
+
+    cfg = SynthConfig(count=1, seed=0, size=SIZE, busy=True, clutter=False)
+    seen = 0
+    for index in range(40):
+        from recognition.synth.engine import scene_seed
+
+        scene = _busy(scene_seed(cfg.seed, index))
+        others = [p for p in scene.graph.parts if p.name.startswith("other_")]
+        if not others or scene.style != "photo":
+            continue
+        write_scene(cfg, index, tmp_path)
+        d = tmp_path / f"scene_{index:06d}"
+        meta, masks = _masks(d)
+        names, projected = _project_graph(d)
+        # Every visible body of either object is annotated, and the stored graph
+        # reproduces its mask.
+        for e in meta["instances"]:
+            if e["file"] and e["class"].endswith("_body"):
+                assert _iou(masks[e["file"]], projected == names.index(e["part"])) >= 0.99, e
+        first = np.concatenate([mesh_part(p).vertices for p in scene.graph.parts if not p.name.startswith("other_")])
+        second = np.concatenate([mesh_part(p).vertices for p in others])
+        assert cKDTree(first).query(second)[0].min() > 1.0, "the objects do not touch"
+        assert all(p.parent is None or p.parent.startswith("other_") for p in others)
+        seen += any(e["file"] and e["part"].startswith("other_") for e in meta["instances"])
+        if seen >= 2:
+            break
+    assert seen >= 2, "busy scenes show a second object"
+
+
+def test_busy_close_ups_run_off_the_frame():
+    from recognition.synth.scene import render_scene
+
+    cut = 0
+    for seed in range(30):
+        scene = _busy(1000 + seed)
+        if scene.view["fill"] <= 1.3:
+            continue
+        part = render_scene(scene).part
+        edge = np.concatenate([part[0], part[-1], part[:, 0], part[:, -1]])
+        cut += bool((edge >= 0).any())
+    assert cut >= 3
+
+
+def test_busy_choices_leave_the_plain_scene_as_it_was():
+    # busy draws from its own stream: a busy scene that got neither a close-up nor a
+    # second object is the plain scene, pixel for pixel.
+    from recognition.synth.scene import make_scene, render_scene
+
+    for seed in range(40):
+        busy, plain = _busy(seed), make_scene(seed, SIZE, None)
+        if len(busy.graph.parts) == len(plain.graph.parts) and busy.view == plain.view:
+            assert np.array_equal(render_scene(busy).image, render_scene(plain).image)
+            return
+    raise AssertionError("no busy scene without extras in 40 seeds")
+
+
+def test_a_set_folder_is_not_resumed_with_other_settings(tmp_path):
+    from autosweep_cad.errors import BadInputError
+
+    generate(SynthConfig(count=1, seed=5, size=64, workers=1), tmp_path, progress=False)
+    with pytest.raises(BadInputError, match="other settings"):
+        generate(SynthConfig(count=2, seed=5, size=64, workers=1, busy=True), tmp_path, progress=False)
+    generate(SynthConfig(count=2, seed=5, size=64, workers=1), tmp_path, progress=False)  # more of the same: fine

@@ -1,6 +1,6 @@
 """The data engine: N scenes with ground truth into a folder, deterministic, in parallel.
 
-Scene ``i`` of a set depends only on ``(seed, i, size, families, supersample)``: its own
+Scene ``i`` of a set depends only on ``(seed, i, size, families, supersample, clutter, busy)``: its own
 seed is ``SeedSequence([seed, i])``, so a set is the same however many workers make it,
 and an interrupted run resumes where it stopped (a scene folder appears, by rename, only
 when all its files are written; existing ones are kept). The layout is documented in
@@ -23,11 +23,12 @@ import numpy as np
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.staging import write_text_atomic
 
+from ..masks import MaskClass
 from ..render import world_to_camera
 from .families import FAMILIES
 from .scene import PART
 
-__all__ = ["SynthConfig", "generate", "write_scene", "scene_seed", "SCENE_FORMAT"]
+__all__ = ["SynthConfig", "generate", "write_scene", "scene_seed", "scene_masks", "SCENE_FORMAT"]
 
 SCENE_FORMAT = "autosweep.synthscene/1"
 
@@ -42,6 +43,8 @@ class SynthConfig:
     families: tuple[str, ...] = ()
     supersample: int = 1
     clutter: bool = True
+    #: Real-photo framings: close-ups the frame cuts, a second object (see ``make_scene``).
+    busy: bool = False
     workers: int = 2
 
     def check(self) -> SynthConfig:
@@ -83,7 +86,7 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
         return json.loads((final / "scene.json").read_text())["summary"]
     t0 = time.perf_counter()
     seed = scene_seed(cfg.seed, index)
-    scene = make_scene(seed, cfg.size, cfg.families or None, clutter=cfg.clutter)
+    scene = make_scene(seed, cfg.size, cfg.families or None, clutter=cfg.clutter, busy=cfg.busy)
     rendered = render_scene(scene, cfg.supersample)
     instances = instance_masks(scene, rendered, np.random.default_rng(seed + 1), cfg.min_pixels)
 
@@ -147,6 +150,19 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
     return summary
 
 
+def scene_masks(scene_dir: Path) -> list[tuple[MaskClass, np.ndarray]]:
+    """A written scene's true instance masks as they are: an occluded part can be in two
+    pieces, which :func:`~recognition.masks.read_masks` (made for masks a user draws,
+    where two pieces mean two objects) refuses."""
+    from PIL import Image
+
+    out = []
+    for png in sorted((Path(scene_dir) / "masks").glob("*.png")):
+        cls = MaskClass(png.stem.rsplit("_", 1)[0])
+        out.append((cls, np.asarray(Image.open(png)) >= 128))
+    return out
+
+
 @contextmanager
 def _single_threaded_blas():
     """Environment for spawned workers (read when they start); restored afterwards."""
@@ -169,6 +185,11 @@ def _work(args: tuple[SynthConfig, int, str]) -> dict:
     return write_scene(cfg, index, Path(out))
 
 
+def _set_config(cfg: SynthConfig) -> dict:
+    """What defines a set's scenes (JSON types, as index.json holds it)."""
+    return json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k != "workers"}))
+
+
 def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict]:
     """Make scenes ``0..count-1`` in ``out`` (kept ones are reused); returns summaries."""
     import multiprocessing as mp
@@ -179,6 +200,13 @@ def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInputError(str(out), "exists and is not a directory")
+    made = _set_config(cfg)
+    if (out / "index.json").is_file():
+        # Keys a set made before they existed had their defaults.
+        before = {**_set_config(SynthConfig(count=1)), **json.loads((out / "index.json").read_text()).get("config", {})}
+        before.pop("count")
+        if before != {k: v for k, v in made.items() if k != "count"}:
+            raise BadInputError(str(out), "holds scenes made with other settings (see its index.json); give another folder")
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.glob(".scene_*"):  # staging folders of an interrupted run
         shutil.rmtree(stale, ignore_errors=True)
@@ -203,7 +231,7 @@ def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict
     summaries.sort(key=lambda s: s["index"])
     index = {
         "format": "autosweep.synthset/1",
-        "config": {k: v for k, v in asdict(cfg).items() if k != "workers"},
+        "config": made,
         "families": sorted({s["family"] for s in summaries}),
         "count": len(summaries),
         "scenes": [scene_name(s["index"]) for s in summaries],

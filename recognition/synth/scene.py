@@ -35,6 +35,12 @@ __all__ = ["Surface", "Scene", "SceneRender", "make_scene", "render_scene", "ins
 SUPERSAMPLE = 1
 SHADOW_MAP_PX = 320
 SKETCH_PROBABILITY = 0.12
+#: ``busy`` scenes: the share framed as close-ups, their fill (the object's bounding
+#: sphere over the half field of view; over 1 the frame cuts it), and the share with a
+#: second object.
+BUSY_CLOSE_UP = 0.4
+BUSY_FILL = (1.0, 2.0)
+BUSY_SECOND = 0.45
 #: Surface kinds (the ``kind`` of a :class:`Surface`).
 PART, PLANE, WALL, DISTRACTOR = "part", "plane", "wall", "distractor"
 
@@ -120,12 +126,35 @@ def _quad(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return corners, np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = None, *, clutter: bool = True) -> Scene:
+def _beside(rng: np.random.Generator, names: tuple[str, ...], family: str, centre: np.ndarray, radius: float, azimuth: float) -> PartGraph:
+    """A second object on the table, turned at random, its bounding sphere clear of the
+    first's, to one side of it, from abreast to half behind, as the camera (at ``azimuth``) sees it."""
+    from autosweep_cad.edit import place
+
+    other = family if rng.random() < 0.5 else str(rng.choice(names))
+    graph = draw_object(rng, other)
+    verts = np.concatenate([mesh_part(p).vertices for p in graph.parts])
+    mid = 0.5 * (verts.min(0) + verts.max(0))
+    reach = float(np.linalg.norm(verts[:, :2] - mid[:2], axis=1).max())  # on the table
+    turn = rng.uniform(0, 2 * math.pi)
+    c, s = math.cos(turn), math.sin(turn)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    ang = azimuth + math.pi + rng.choice([-1, 1]) * math.radians(rng.uniform(30, 110))
+    dd = (radius + reach) * rng.uniform(1.02, 1.4)
+    at = np.array([centre[0] + dd * math.cos(ang), centre[1] + dd * math.sin(ang), 0.0])
+    offset = at - rot @ np.array([mid[0], mid[1], 0.0])
+    return place(graph, rot, offset, prefix="other_")
+
+
+def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = None, *, clutter: bool = True, busy: bool = False) -> Scene:
     """Draw one scene; everything random comes from ``seed``.
 
     ``clutter=False`` leaves out the distractor objects (clean sets, figures, checks).
+    ``busy=True`` frames scenes as real photos often are (see :data:`BUSY_CLOSE_UP`); its
+    choices come from a second stream, so a scene without it is the same as before.
     """
     rng = np.random.default_rng(seed)
+    extra = np.random.default_rng([seed, 1])
     names = tuple(families) if families else tuple(FAMILIES)
     family = str(rng.choice(names))
     graph = draw_object(rng, family)
@@ -150,8 +179,6 @@ def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = No
         m = mesh_part(part)
         tex, fin = (tex0, fin0) if (shared or i == 0) else (draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng))
         add(m.vertices, m.faces, Surface(PART, i, tex, *fin), m.regions, m.coords)
-    graph = replace(graph, parts=tuple(replace(p, color=_hex(surfaces[i].texture.base)) for i, p in enumerate(graph.parts)))
-
     obj = np.concatenate(verts)
     lo, hi = obj.min(axis=0), obj.max(axis=0)
     centre = 0.5 * (lo + hi)
@@ -162,12 +189,25 @@ def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = No
     elevation = float(rng.uniform(8, 60))
     azimuth = float(rng.uniform(0, 360))
     fill = float(rng.uniform(0.5, 0.9))
+    if busy and extra.random() < BUSY_CLOSE_UP:
+        fill = float(extra.uniform(*BUSY_FILL))
     dist = radius / math.sin(math.radians(vfov / 2) * fill)
     target = centre + rng.uniform(-0.12, 0.12, 3) * radius
+    if busy and fill > 1:  # a close-up is rarely centred: the frame cuts one side
+        target = target + extra.uniform(-0.35, 0.35, 3) * radius
     e, a = math.radians(elevation), math.radians(azimuth)
     eye = target + dist * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
     camera = Camera.look_at(tuple(float(x) for x in eye), tuple(float(x) for x in target), width=size, height=size, vfov_deg=vfov)
     graph = replace(graph, camera=camera)
+    if busy and extra.random() < BUSY_SECOND:
+        # A second object beside or behind the first (never between it and the camera),
+        # annotated like the first: real photos hold several objects, often alike.
+        second = _beside(extra, names, family, centre, radius, a)
+        for i, part in enumerate(second.parts):
+            m = mesh_part(part)
+            add(m.vertices, m.faces, Surface(PART, len(graph.parts) + i, draw_part_texture(extra, int(extra.integers(1 << 30))), *_finish(extra)), m.regions, m.coords)
+        graph = replace(graph, parts=graph.parts + second.parts)
+    graph = replace(graph, parts=tuple(replace(p, color=_hex(surfaces[i].texture.base)) for i, p in enumerate(graph.parts)))
 
     if style == "photo":
         # Table: a large quad under the object.
