@@ -20,6 +20,7 @@ import json
 import math
 import subprocess
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -187,15 +188,35 @@ def _schedule(step: int, cfg: TrainConfig) -> float:
     return 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * t))
 
 
+@contextmanager
+def _denormals_flushed():
+    """Flush denormal floats to zero inside, as before outside.
+
+    Denormals slow CPU convolutions several-fold once weights get small. The flag is the
+    whole process's, and left on it breaks other code: scipy's balanced cKDTree build
+    then recursed without end on some inputs (23 GB, then a crash, in the tests)."""
+    import torch
+
+    was = bool(np.array([1e-310]) * 1.0 == 0.0)
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(was)
+
+
 def train(cfg: TrainConfig, *, progress: bool = True, command: str = "") -> dict:
     """Run one training job; returns the final validation metrics."""
+    with _denormals_flushed():
+        return _train(cfg, progress=progress, command=command)
+
+
+def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
     import torch
 
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
-    # Denormal floats slow CPU convolutions several-fold once weights get small.
-    torch.set_flush_denormal(True)
     if cfg.task == "geonet":
         from .train_geonet import GeoNetJob as Job
     elif cfg.task == "refine":

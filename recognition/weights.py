@@ -157,7 +157,12 @@ def provenance_table() -> str:
             f"| `{name}` | {path.stat().st_size / 2**20:.2f} | {steps} | {seconds / 60:.0f} min | "
             f"{made} (data: `{_sets(cfg.get('train_set'))}`, seed {cfg.get('seed')}) | {prov.get('commit')} | {metrics} | `{sums[name][:16]}…` |"
         )
-    lines += ["", "The data: `autosweep synth 5000 -o data/train --seed 1000` and `autosweep synth 300 -o data/val --seed 2000`.", ""]
+    lines += [
+        "",
+        "The data: `autosweep synth 5000 -o data/train --seed 1000`, `autosweep synth 300 -o data/val --seed 2000` and,"
+        " for the GeoNet's last run, `autosweep synth 2500 -o data/train_busy --seed 5000 --busy`.",
+        "",
+    ]
     return "\n".join(lines)
 
 

@@ -349,6 +349,8 @@ def test_training_on_two_sets_stops_where_told_and_records_it(tmp_path):
     cfg = load_config(toml)
     metrics = train(cfg, progress=False)
     assert "iou_mean" in metrics
+    # Training flushes denormals to zero, and gives the process its floats back after.
+    assert np.array([1e-310])[0] * 1.0 > 0
     ckpt = load_checkpoint(tmp_path / "run" / "geonet.pt", GEONET_FORMAT)
     assert ckpt["provenance"]["steps"] == 3 and ckpt["provenance"]["config"]["train_set"] == [str(tmp_path / "a"), str(tmp_path / "b")]
     rows = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
