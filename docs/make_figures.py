@@ -1,10 +1,11 @@
 """Regenerate the README's figures.
 
-    python docs/make_figures.py        # writes docs/samples.png and docs/synth_contact_sheet.png
-    python docs/make_figures.py edit scripts print texture   # only the named figures
+    python docs/make_figures.py        # writes docs/samples.png, docs/synth_contact_sheet.png, ...
+    python docs/make_figures.py edit scripts print texture busy   # only the named figures
 
 The contact sheet shows 24 scenes of `autosweep synth 24 --seed 2026` (as the network sees
-them, at 256 px, with one row of their ground-truth masks below each image).
+them, at 256 px, with one row of their ground-truth masks below each image); the busy
+sheet 12 of `autosweep synth 12 --seed 2026 --busy`.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def samples_strip(size: int = 320) -> np.ndarray:
     return np.concatenate(tiles, axis=1)
 
 
-def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: int = 6) -> np.ndarray:
+def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: int = 6, busy: bool = False) -> np.ndarray:
     """Images with their instance masks tinted over them, from a fresh synthetic set."""
     import json
     import tempfile
@@ -38,7 +39,7 @@ def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: i
     from recognition.synth.engine import SynthConfig, generate
 
     with tempfile.TemporaryDirectory() as tmp:
-        generate(SynthConfig(count=count, seed=seed, size=size), Path(tmp), progress=False)
+        generate(SynthConfig(count=count, seed=seed, size=size, busy=busy), Path(tmp), progress=False)
         tiles = []
         for i in range(count):
             d = Path(tmp) / f"scene_{i:06d}"
@@ -228,7 +229,7 @@ FIGURES = {
 if __name__ == "__main__":
     import sys
 
-    wanted = sys.argv[1:] or ["samples", "contact", *FIGURES]
+    wanted = sys.argv[1:] or ["samples", "contact", "busy", *FIGURES]
     if "samples" in wanted:
         Image.fromarray(samples_strip()).save(ROOT / "docs" / "samples.png", optimize=True)
         print("wrote docs/samples.png")
@@ -237,6 +238,10 @@ if __name__ == "__main__":
         sheet = Image.fromarray(contact_sheet()).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
         sheet.save(ROOT / "docs" / "synth_contact_sheet.png", optimize=True)
         print("wrote docs/synth_contact_sheet.png")
+    if "busy" in wanted:
+        sheet = Image.fromarray(contact_sheet(12, busy=True)).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        sheet.save(ROOT / "docs" / "synth_busy_sheet.png", optimize=True)
+        print("wrote docs/synth_busy_sheet.png")
     for name in wanted:
         if name in FIGURES:
             path, make = FIGURES[name]

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt
 HERE = Path(__file__).resolve().parent
 LOGS = HERE / "training"
 #: GeoNet's runs in order (geonet_more.toml starts from geonet's checkpoint, and so on).
-GEONET_CHAIN = ("geonet", "geonet_more", "geonet_long", "geonet_restart")
+GEONET_CHAIN = ("geonet", "geonet_more", "geonet_long", "geonet_restart", "geonet_restart2", "geonet_busy")
 
 
 def _rows(name: str) -> list[dict]:

@@ -9,7 +9,7 @@ light with shadow-mapped (contact) shadows plus fill light; a table and sometime
 procedural backgrounds; distractor blobs that are not parts, some in front of the object;
 vertical FoV 25-70 degrees and elevations that show the profile; blur, sensor noise,
 exposure and white-balance jitter (JPEG artifacts come from saving); and a line-drawing
-("sketch") style.
+("sketch") style. ``busy`` scenes add close-ups the frame cuts and a second object.
 """
 
 from __future__ import annotations
