@@ -764,25 +764,24 @@ def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitt
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
     path2 = _extend_to_boundary(path2, body.mask)
     path2 = _extend_to_boundary(path2[::-1], body.mask)[::-1]
+    length_px = float(np.linalg.norm(np.diff(path2, axis=0), axis=1).sum())
+    squat = length_px < SIDE_VIEW_MIN_ELONGATION * _width_across(body.mask, path2)
+    if squat:
+        # A squat body's skeleton runs across it: its axis is the line it is mirrored
+        # about instead (a lamp's shade or a pot seen from the side), if it has one.
+        path2 = None if square else _mirror_axis(body.mask)
+        if path2 is None:
+            return None
     ray_c = k.ray(centre2[None])[0]
     plane_n = -ray_c / np.linalg.norm(ray_c)
     anchor = ray_c * REFERENCE_DEPTH
     pts3 = _onto_plane(path2, anchor, plane_n, k)
-    straight = axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
+    straight = squat or axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
     if straight and square:
         return None
     if straight:
         pts3 = pts3[[0, -1]]
-    # The width across the path at its middle, square to the path there.
-    mid = len(path2) // 2
-    d2 = path2[min(mid + 2, len(path2) - 1)] - path2[max(mid - 2, 0)]
-    d2 /= max(np.linalg.norm(d2), 1e-12)
-    run = mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
-    width_px = (run[1] - run[0]) if run else 4.0
-    length_px = float(np.linalg.norm(np.diff(path2, axis=0), axis=1).sum())
-    if length_px < SIDE_VIEW_MIN_ELONGATION * width_px:
-        return None  # a squat body's skeleton runs across it: no axis to trust
-    r0 = 0.5 * width_px * REFERENCE_DEPTH / k.f
+    r0 = 0.5 * _width_across(body.mask, path2) * REFERENCE_DEPTH / k.f
     chord = pts3[-1] - pts3[0]
     if np.linalg.norm(chord) < 1e-9:
         return None
@@ -804,6 +803,55 @@ def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitt
     side = 2 * r0 * float(swept.sizes[1])
     rect = Rect3D(swept.centres[0], np.cross(v, -t0), v, side, side)
     return _Fitted(body, PartKind.CUBOID, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, rect)
+
+
+def _width_across(mask: np.ndarray, path2: np.ndarray) -> float:
+    """The mask's width (pixels) across the path at its middle, square to the path there."""
+    mid = len(path2) // 2
+    d2 = path2[min(mid + 2, len(path2) - 1)] - path2[max(mid - 2, 0)]
+    d2 /= max(np.linalg.norm(d2), 1e-12)
+    run = mask_run(mask, path2[mid], np.array([-d2[1], d2[0]]))
+    return (run[1] - run[0]) if run else 4.0
+
+
+def _mirror_axis(mask: np.ndarray) -> np.ndarray | None:
+    """The ends (2, 2) of the line through the mask's centre that it is most nearly
+    mirrored about, of its two principal directions; None if neither mirrors at least
+    :data:`MIRROR_MIN_OVERLAP` of it. A body mirrored about both (a cylinder's rectangle)
+    takes the one nearer the image's vertical: objects mostly stand."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 20:
+        return None
+    pts = np.column_stack([xs, ys]) + 0.5
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    h, w = mask.shape
+    scores = []
+    for d in vt:
+        n = np.array([-d[1], d[0]])
+        rel = pts - c
+        mirrored = pts - 2.0 * np.outer(rel @ n, n)
+        j, i = np.floor(mirrored).astype(int).T
+        ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        scores.append(float(np.mean(ok & mask[np.clip(i, 0, h - 1), np.clip(j, 0, w - 1)])))
+    best = int(np.argmax(scores))
+    if abs(scores[0] - scores[1]) < MIRROR_TIE:
+        best = int(np.argmax(np.abs(vt[:, 1])))
+    if scores[best] < MIRROR_MIN_OVERLAP:
+        return None
+    d = vt[best]
+    rel = pts - c
+    on = np.abs(rel @ np.array([-d[1], d[0]])) <= 1.0  # pixels on the line itself
+    along = rel[on] @ d
+    return c + np.outer(np.linspace(along.min(), along.max(), 20), d)
+
+
+#: A squat profile-less body is round about a line when mirroring it there lands this
+#: share of its pixels back on it ...
+MIRROR_MIN_OVERLAP = 0.9
+#: ... and it is mirrored about both of its principal directions when their shares are
+#: this close.
+MIRROR_TIE = 0.02
 
 
 #: A profile-less cuboid body narrower than this (pixels) is too small to tell a box.

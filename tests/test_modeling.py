@@ -428,6 +428,31 @@ def test_a_shade_without_its_rim_carries_the_base_axis_on(tmp_path, seed, monkey
     assert iou >= 0.88 and iou >= iou_handle + 0.1 and err <= 1.1 * err_handle
 
 
+def test_a_squat_body_with_nothing_to_hang_from_is_modeled_about_its_mirror_line(tmp_path):
+    # The same lamp with its stem hidden under the shade: the shade, rimless, touches
+    # nothing fitted. Its skeleton runs across it (it is wider than tall), so it used to be
+    # dropped; its axis is the line it is mirrored about.
+    from recognition.modeling import _mirror_axis
+
+    d = _scene(tmp_path, "lamp", 2)
+    meta = json.loads((d / "scene.json").read_text())
+    for e in meta["instances"]:
+        if e["file"] and e["part"] == "shade_0" and e["class"].endswith("_profile"):
+            (d / e["file"]).unlink()
+    masks = read_masks(d / "masks")
+    res = model_from_masks(masks, focal_px=load_graph(d / "parts.json").camera.fx)
+    assert not any("skipped" in w for w in res.warnings)
+    assert _iou(model_silhouette(res.graph), _union(masks)) >= 0.9
+    # A trapezoid wider than tall (a shade seen level) is mirrored about its vertical only.
+    img = Image.new("L", (200, 160), 0)
+    ImageDraw.Draw(img).polygon([(70, 30), (130, 30), (170, 120), (30, 120)], fill=255)
+    ends = _mirror_axis(np.asarray(img) > 0)
+    assert ends is not None and abs(ends[0][0] - ends[-1][0]) < 1.0 and abs(ends[-1][1] - ends[0][1]) > 80
+    img = Image.new("L", (200, 160), 0)
+    ImageDraw.Draw(img).polygon([(30, 30), (170, 50), (120, 140), (40, 100)], fill=255)  # no mirror line
+    assert _mirror_axis(np.asarray(img) > 0) is None
+
+
 def test_bent_bar_without_profile_is_swept_not_boxed(tmp_path):
     # A bent bar seen from the side shows no end face. The classifier calls it curved,
     # so it is swept along its skeleton with square sections instead of being boxed.
