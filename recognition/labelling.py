@@ -6,7 +6,11 @@ Each profile picks one body by minimizing ``E = sum_p E_u(p, b_p) + lambda sum E
   profile and the body over ``D`` = 3% of the image height, or ``C`` = 1000 beyond ``D``;
   ``E2 = exp(-phi^2 / 2 sigma^2)`` with ``phi`` the share of the profile's pixels inside the
   body's oriented bounding box; alpha = sigma = 0.3 (the paper's values);
-* pairwise ``E_b = C`` when two overlapping profiles pick the same body.
+* pairwise ``E_b = C`` when two overlapping profiles pick the same body;
+* a profile of the other kind (a cuboid profile on a cylinder body) costs
+  :data:`KIND_COST` more: a network tells a small cap's kind less surely than its body's,
+  so a body with no cap of its own kind takes the other kind's, and is modeled as its
+  body's kind says.
 
 Small problems are solved exactly by enumeration, larger ones by ICM from the best
 unary labels (an MRF solver, as in the paper). Bodies with no profile (a mug's handle)
@@ -31,6 +35,9 @@ NEAR_FRACTION = 0.03
 FAR_COST = 1000.0
 PAIR_WEIGHT = 1.0
 EXACT_LIMIT = 50_000  # label combinations enumerated exactly
+#: Extra unary cost of a profile of the other kind than its body's: more than any
+#: same-kind profile within reach costs (at most 1), far less than one out of reach.
+KIND_COST = 1.0
 
 
 @dataclass(frozen=True)
@@ -67,20 +74,22 @@ def label_instances(masks: MaskSet) -> Labelling:
     bodies, profiles = masks.bodies, masks.profiles
     near = NEAR_FRACTION * masks.height
     dist = _distance_maps(bodies)
-    # Profiles of the cylinder kind cap cylinder bodies, cuboid ones cuboid bodies.
-    unary = np.full((len(profiles), len(bodies)), FAR_COST)
-    for i, p in enumerate(profiles):
-        for j, b in enumerate(bodies):
-            if p.cls.is_cylinder != b.cls.is_cylinder:
-                continue
-            d = float(dist[j][p.mask].min())
-            e1 = d / near if d <= near else FAR_COST
-            phi = _in_obb_share(p.mask, b.mask)
-            e2 = math.exp(-(phi**2) / (2 * SIGMA**2))
-            unary[i, j] = ALPHA * e1 + (1 - ALPHA) * e2
     overlap = np.zeros((len(profiles), len(profiles)), dtype=bool)
     for i, j in itertools.combinations(range(len(profiles)), 2):
         overlap[i, j] = overlap[j, i] = bool((profiles[i].mask & profiles[j].mask).any())
+    # Profiles of the cylinder kind cap cylinder bodies, cuboid ones cuboid bodies, and
+    # the other kind only at a cost, and never where a profile of the body's kind lies on
+    # it (the network called one cap both: the spare must not cap a neighbour).
+    unary = np.full((len(profiles), len(bodies)), FAR_COST)
+    for i, p in enumerate(profiles):
+        rivalled = any(overlap[i, q] and profiles[q].cls.is_cylinder != p.cls.is_cylinder for q in range(len(profiles)))
+        for j, b in enumerate(bodies):
+            d = float(dist[j][p.mask].min())
+            if d > near or (rivalled and p.cls.is_cylinder != b.cls.is_cylinder):
+                continue
+            phi = _in_obb_share(p.mask, b.mask)
+            e2 = math.exp(-(phi**2) / (2 * SIGMA**2))
+            unary[i, j] = ALPHA * d / near + (1 - ALPHA) * e2 + (0.0 if p.cls.is_cylinder == b.cls.is_cylinder else KIND_COST)
 
     def energy(labels: tuple[int, ...]) -> float:
         e = sum(unary[i, b] for i, b in enumerate(labels))

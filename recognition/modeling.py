@@ -510,7 +510,7 @@ def _fit_handle(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | Non
 LEG_MAX_DEG = 20.0
 
 
-def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
+def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics, *, coaxial_only: bool = False) -> _Fitted | None:
     """A straight profile-less part parallel to its parent's axis, standing on one of the
     parent's end faces (the paper: a profile-less body starts from its contact with an
     already built body); None when the body's image axis is not such a line.
@@ -549,6 +549,8 @@ def _fit_leg(body: Instance, parent: _Fitted, k: Intrinsics) -> _Fitted | None:
             face2 = k.project(face[None])[0]
             if _image_step(k, face, down) @ (p_bot - p_top) > 0 and np.linalg.norm(face2 - p_top) < np.linalg.norm(face2 - p_bot):
                 return _coaxial_leg(body, parent, k, face, down, p_top, p_bot)
+    if coaxial_only:
+        return None
     r1, r2 = k.ray(np.array([p_top, p_bot]))
     # The part's axis lies in the plane through the camera and its image axis: there,
     # the direction nearest the parent's axis (a thin parent's own axis is a few degrees
@@ -888,9 +890,10 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
         profs = labels.profiles_of[body.name]
         if not profs:
             continue
-        prof = max(profs, key=lambda p: p.area)
+        # Its own kind first (labelling lets the other kind cap a body only at a cost).
+        prof = max(profs, key=lambda p: (p.cls.is_cylinder == body.cls.is_cylinder, p.area))
         if len(profs) > 1:
-            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest ({prof.name})")
+            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest of its kind ({prof.name})")
         union = unions[body.name] = body.mask | prof.mask
         try:
             fitted[body.name] = _fit_body(body, prof, union, k, (curved or {}).get(body.name))
@@ -925,7 +928,13 @@ def _fit_all(masks: MaskSet, labels, k: Intrinsics, warnings: list[str], curved:
                 fitted[body.name] = side
             continue
         try:
-            h = _fit_leg(body, fitted[parent], k) or _fit_handle(body, fitted[parent], k)
+            h = _fit_leg(body, fitted[parent], k)
+            # On another fitted part's axis line, it carries that axis on, touching it or
+            # not (a shade over its base, the stem between hidden or in pieces).
+            for other in sorted(fitted, key=lambda n: -fitted[n].body.area):
+                if h is None and other != parent:
+                    h = _fit_leg(body, fitted[other], k, coaxial_only=True)
+            h = h or _fit_handle(body, fitted[parent], k)
         except BadInputError as err:
             warnings.append(f"{body.name}: {err}; skipped")
             continue

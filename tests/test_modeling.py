@@ -104,6 +104,29 @@ def test_labelling_pairs_profiles_with_their_bodies(tmp_path):
     assert len(res.graph.parts) == 2
 
 
+def test_a_cap_of_the_wrong_kind_still_caps_its_body(tmp_path):
+    # A network may call a cylinder's cap a cuboid profile. With no cap of its own kind,
+    # the body takes it (at a cost in the labelling) and is modeled as its body's kind.
+    import shutil
+
+    from helpers import ROOT
+
+    m = tmp_path / "m"
+    shutil.copytree(ROOT / "samples" / "mug_masks", m)
+    (m / "cylinder_profile_0.png").rename(m / "cuboid_profile_0.png")
+    labels = label_instances(read_masks(m))
+    assert [p.name for p in labels.profiles_of["cylinder_body_1"]] == ["cuboid_profile_0"]  # the mug body
+    res = model_from_masks(read_masks(m), focal_px=600)
+    plain = model_from_masks(read_masks(ROOT / "samples" / "mug_masks"), focal_px=600)
+    assert [p.kind.value for p in res.graph.parts] == [p.kind.value for p in plain.graph.parts]
+    assert res.graph.parts[0].profile.radius == pytest.approx(plain.graph.parts[0].profile.radius, rel=1e-9)
+    assert not any("skipped" in w for w in res.warnings)
+    # Given a cap of each kind, the body is modeled from its own kind's.
+    shutil.copy(ROOT / "samples" / "mug_masks" / "cylinder_profile_0.png", m / "cylinder_profile_0.png")
+    both = model_from_masks(read_masks(m), focal_px=600)
+    assert both.graph.parts[0].profile.radius == pytest.approx(plain.graph.parts[0].profile.radius, rel=1e-9)
+
+
 def test_handle_attaches_to_its_body(tmp_path):
     for seed in range(20, 40):  # the first mug whose handle is in view
         (tmp_path / str(seed)).mkdir()
