@@ -616,17 +616,27 @@ def _coaxial_ends(mask: np.ndarray, axis2: np.ndarray) -> np.ndarray | None:
 COAXIAL_SLICES = 0.8
 
 
+def _pixel_axes(mask: np.ndarray, min_pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The mask's pixel centres (n, 2), their mean (2,) and principal directions (2, 2),
+    longest first; None under ``min_pixels`` pixels."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < min_pixels:
+        return None
+    pts = np.column_stack([xs, ys]) + 0.5
+    c = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    return pts, c, vt
+
+
 def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
     """The two ends (2, 2) of a straight bar's image axis, or None if the mask is no bar.
 
     The principal axis of the pixels, not the skeleton: a rectangle's pruned skeleton
     still runs into opposite corners, which tilts it."""
-    ys, xs = np.nonzero(mask)
-    if len(xs) < 10:
+    axes = _pixel_axes(mask, 10)
+    if axes is None:
         return None
-    pts = np.column_stack([xs, ys]) + 0.5
-    c = pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    pts, c, vt = axes
     along, across = (pts - c) @ vt[0], (pts - c) @ vt[1]
     length, width = np.ptp(along) + 1.0, np.ptp(across) + 1.0
     if length < STRAIGHT_ELONGATION * width or len(pts) < STRAIGHT_FILL * length * width:
@@ -642,16 +652,17 @@ def _coaxial_leg(body: Instance, parent: _Fitted, k: Intrinsics, face: np.ndarra
     the face (a shade over a lamp's base, its own stem between). A round part's mask runs
     past its axis's ends by the depth of the end caps' ellipses, so the axis is drawn in
     by that much at a free end (as :func:`_straight_sweep` does for a profile's far end)."""
-    span = p_bot - p_top
-    u2 = span / max(float(np.linalg.norm(span)), 1e-12)
-    held_off = _reach(k, face, down, p_top) > 0
-    leg = _leg_between(body, parent, k, face + down * _reach(k, face, down, p_top), down, p_bot)
+    span = float(np.linalg.norm(p_bot - p_top))
+    u2 = (p_bot - p_top) / max(span, 1e-12)
+    start = _reach(k, face, down, p_top)
+    held_off = start > 0
+    leg = _leg_between(body, parent, k, face + down * start, down, p_bot)
     if leg is None or not body.cls.is_cylinder:
         return leg
     for _ in range(2):  # the caps' sizes and the ends' places depend on each other
         near, far = (_cap_depth_px(k, leg, end, out) for end, out in ((0, -u2), (-1, u2)))
         top = p_top + u2 * near if held_off else p_top
-        if float(np.linalg.norm(span)) - near * held_off - far < 0.3 * float(np.linalg.norm(span)):
+        if span - near * held_off - far < 0.3 * span:
             break  # caps as deep as the part is long: keep the mask's ends
         again = _leg_between(body, parent, k, face + down * _reach(k, face, down, top), down, p_bot - u2 * far)
         if again is None:
@@ -767,13 +778,15 @@ def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitt
     path2 = _extend_to_boundary(path2, body.mask)
     path2 = _extend_to_boundary(path2[::-1], body.mask)[::-1]
     length_px = float(np.linalg.norm(np.diff(path2, axis=0), axis=1).sum())
-    squat = length_px < SIDE_VIEW_MIN_ELONGATION * _width_across(body.mask, path2)
+    width_px = _width_across(body.mask, path2)
+    squat = length_px < SIDE_VIEW_MIN_ELONGATION * width_px
     if squat:
         # A squat body's skeleton runs across it: its axis is the line it is mirrored
         # about instead (a lamp's shade or a pot seen from the side), if it has one.
         path2 = None if square else _mirror_axis(body.mask)
         if path2 is None:
             return None
+        width_px = _width_across(body.mask, path2)
     ray_c = k.ray(centre2[None])[0]
     plane_n = -ray_c / np.linalg.norm(ray_c)
     anchor = ray_c * REFERENCE_DEPTH
@@ -783,7 +796,7 @@ def _fit_side_view(body: Instance, k: Intrinsics, square: bool = False) -> _Fitt
         return None
     if straight:
         pts3 = pts3[[0, -1]]
-    r0 = 0.5 * _width_across(body.mask, path2) * REFERENCE_DEPTH / k.f
+    r0 = 0.5 * width_px * REFERENCE_DEPTH / k.f
     chord = pts3[-1] - pts3[0]
     if np.linalg.norm(chord) < 1e-9:
         return None
@@ -821,17 +834,15 @@ def _mirror_axis(mask: np.ndarray) -> np.ndarray | None:
     mirrored about, of its two principal directions; None if neither mirrors at least
     :data:`MIRROR_MIN_OVERLAP` of it. A body mirrored about both (a cylinder's rectangle)
     takes the one nearer the image's vertical: objects mostly stand."""
-    ys, xs = np.nonzero(mask)
-    if len(xs) < 20:
+    axes = _pixel_axes(mask, 20)
+    if axes is None:
         return None
-    pts = np.column_stack([xs, ys]) + 0.5
-    c = pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
+    pts, c, vt = axes
+    rel = pts - c
     h, w = mask.shape
     scores = []
     for d in vt:
         n = np.array([-d[1], d[0]])
-        rel = pts - c
         mirrored = pts - 2.0 * np.outer(rel @ n, n)
         j, i = np.floor(mirrored).astype(int).T
         ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
@@ -842,7 +853,6 @@ def _mirror_axis(mask: np.ndarray) -> np.ndarray | None:
     if scores[best] < MIRROR_MIN_OVERLAP:
         return None
     d = vt[best]
-    rel = pts - c
     on = np.abs(rel @ np.array([-d[1], d[0]])) <= 1.0  # pixels on the line itself
     along = rel[on] @ d
     return c + np.outer(np.linspace(along.min(), along.max(), 20), d)

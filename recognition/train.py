@@ -81,10 +81,14 @@ class TrainConfig:
             raise BadInputError("lr", f"must be within (0, 1) (got {self.lr})")
         if not 0 <= self.stop_after <= self.steps:
             raise BadInputError("stop_after", f"must be within 0..steps (got {self.stop_after})")
-        sets = [self.train_set] if isinstance(self.train_set, str) else self.train_set
-        if not isinstance(sets, list) or not sets or not all(isinstance(s, str) and s for s in sets):
+        if not isinstance(self.train_set, (str, list)) or not self.train_sets or not all(isinstance(s, str) and s for s in self.train_sets):
             raise BadInputError("train_set", f"must be a folder or a non-empty list of folders (got {self.train_set!r})")
         return self
+
+    @property
+    def train_sets(self) -> list[str]:
+        """``train_set`` as a list (one folder or several)."""
+        return [self.train_set] if isinstance(self.train_set, str) else list(self.train_set)
 
 
 class Job:
@@ -102,8 +106,7 @@ class Job:
         from .dataset import build_cache, stack_caches
 
         root = Path(self.cfg.cache_dir)
-        sets = [self.cfg.train_set] if isinstance(self.cfg.train_set, str) else list(self.cfg.train_set)
-        train = stack_caches([build_cache(Path(s), root / Path(s).name) for s in sets])
+        train = stack_caches([build_cache(Path(s), root / Path(s).name) for s in self.cfg.train_sets])
         return train, build_cache(Path(self.cfg.val_set), root / Path(self.cfg.val_set).name)
 
     def _optimizer(self):
