@@ -1,8 +1,10 @@
 """autosweep-cad: one photograph of a human-made object in, editable CAD out.
 
-The CAD side: the part graph (:mod:`autosweep_cad.graph`), B-rep building
-(:mod:`autosweep_cad.build`), export (:mod:`autosweep_cad.export`) and the CLI. The image
-side lives in the ``recognition`` package and produces part graphs.
+The CAD side: the part graph, the contract both sides share (:mod:`autosweep_cad.graph`);
+the solids (:mod:`autosweep_cad.solids`); the files (:mod:`autosweep_cad.files`); scripted
+edits (:mod:`autosweep_cad.edit`). On top of both sides: the pipeline
+(:mod:`autosweep_cad.pipeline`) and the CLI. The image side lives in the ``recognition``
+package and produces part graphs; see ``docs/architecture.md``.
 
 Importing this package is cheap: submodules (and with them numpy and OpenCascade) load
 on first use of a name below.
@@ -27,11 +29,11 @@ _LAZY = {
     "CurveKind": "graph",
     "load_graph": "graph",
     "save_graph": "graph",
-    "build_model": "build",
-    "build_part": "build",
-    "Model": "build",
-    "write_outputs": "export",
-    "Format": "export",
+    "build_model": "solids.build",
+    "build_part": "solids.build",
+    "Model": "solids.build",
+    "write_outputs": "files.export",
+    "Format": "files.export",
     "AutosweepError": "errors",
     "BadInputError": "errors",
     "PartGraphError": "errors",

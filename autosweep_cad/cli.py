@@ -15,8 +15,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
-from .errors import AutosweepError, BadInputError, ExitCode
+from autosweep_cad import __version__
+from autosweep_cad.errors import AutosweepError, BadInputError, ExitCode
 
 EPILOG = """\
 examples:
@@ -39,7 +39,7 @@ def _common(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
 
 
 def _formats(text: str):
-    from .export import Format
+    from autosweep_cad.files.export import Format
 
     names = [t.strip().lower() for t in text.split(",") if t.strip()]
     valid = {f.value: f for f in Format}
@@ -59,7 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"autosweep {__version__}")
     _common(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in (_add_build, _add_edit, _add_print, _add_run, _add_eval, _add_synth, _add_batch, _add_train):
+        add(sub)
+    return parser
 
+
+def _add_build(sub) -> None:
     p = sub.add_parser(
         "build",
         help="build a part graph (JSON) into STEP, STL, 3MF, GLB",
@@ -79,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.set_defaults(func=cmd_build)
 
+
+def _add_edit(sub) -> None:
     p = sub.add_parser(
         "edit",
         help="edit a part graph (--set PATH=VALUE, --op NAME:PART[:ARGS]) and rebuild it",
@@ -91,12 +98,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("graph", type=Path, metavar="GRAPH.json", help="part graph file")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
-    p.add_argument("--set", dest="edits", action=_EditAction, default=[], metavar="PATH=VALUE", help="set a field, e.g. body_0.profile.radius=30 (repeatable)")
-    p.add_argument("--op", dest="edits", action=_EditAction, default=[], metavar="OP", help="a named operation, e.g. scale:body_0:1.5 (repeatable; see below)")
+    p.add_argument(
+        "--set",
+        dest="edits",
+        action=_EditAction,
+        default=[],
+        metavar="PATH=VALUE",
+        help="set a field, e.g. body_0.profile.radius=30 (repeatable)",
+    )
+    p.add_argument(
+        "--op",
+        dest="edits",
+        action=_EditAction,
+        default=[],
+        metavar="OP",
+        help="a named operation, e.g. scale:body_0:1.5 (repeatable; see below)",
+    )
     p.add_argument("--formats", type=_formats, default=None, metavar="LIST", help="as for build (default: all)")
     _common(p)
     p.set_defaults(func=cmd_edit)
 
+
+def _add_print(sub) -> None:
     p = sub.add_parser(
         "print",
         help="prepare a part graph for 3D printing: one fused solid on the bed, optionally hollow",
@@ -108,13 +131,49 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("graph", type=Path, metavar="GRAPH.json", help="part graph file")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
-    p.add_argument("--shell", type=float, default=None, metavar="MM", help="hollow with this wall thickness (default: solid)")
-    p.add_argument("--base", choices=["auto", "none"], default="auto", help="auto: cut a flat base where too little touches the bed (default auto)")
+    p.add_argument(
+        "--shell", type=float, default=None, metavar="MM", help="hollow with this wall thickness (default: solid)"
+    )
+    p.add_argument(
+        "--base",
+        choices=["auto", "none"],
+        default="auto",
+        help="auto: cut a flat base where too little touches the bed (default auto)",
+    )
     p.add_argument("--closed", action="store_true", help="with --shell: keep the top of a vessel closed")
-    p.add_argument("--min-wall", type=float, default=0.8, metavar="MM", help="report walls and features thinner than this (default 0.8)")
+    p.add_argument(
+        "--min-wall",
+        type=float,
+        default=0.8,
+        metavar="MM",
+        help="report walls and features thinner than this (default 0.8)",
+    )
     _common(p)
     p.set_defaults(func=cmd_print)
 
+
+def _add_run_options(p: argparse.ArgumentParser, *, every_photo: bool) -> None:
+    """The camera and size options `run` and `batch` share (checked by :func:`_check_run_options`).
+
+    The help texts differ only in saying whether a value holds for one photo or for each.
+    """
+    cam = p.add_mutually_exclusive_group()
+    if every_photo:
+        focal_help, fov_help, size_help = "if known (every photo)", "if known (every photo)", "each model"
+    else:
+        focal_help, fov_help, size_help = (
+            "if known (default: the photo's EXIF 35 mm equivalent, else estimated)",
+            "if known",
+            "the model",
+        )
+    cam.add_argument("--focal-px", type=float, metavar="F", help=f"focal length in pixels, {focal_help}")
+    cam.add_argument("--fov", type=float, metavar="DEG", help=f"vertical field of view in degrees, {fov_help}")
+    p.add_argument(
+        "--size", type=float, default=100.0, metavar="MM", help=f"largest dimension of {size_help} in mm (default 100)"
+    )
+
+
+def _add_run(sub) -> None:
     p = sub.add_parser(
         "run",
         help="photo (+ part masks) -> part graph -> CAD (fully automatic without --masks)",
@@ -126,18 +185,36 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("photo", type=Path, metavar="PHOTO", help="the photograph (JPEG, PNG, WebP, TIFF, BMP)")
-    p.add_argument("--masks", type=Path, default=None, metavar="DIR", help="folder of <class>_<k>.png masks, or a COCO .json (default: predict them)")
-    p.add_argument("--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)")
-    p.add_argument("--print", dest="to_print", action="store_true", help="also prepare a 3D print into OUT/print/ (as `autosweep print`)")
-    p.add_argument("--shell", type=float, default=None, metavar="MM", help="with --print: hollow the print with this wall (default solid)")
+    p.add_argument(
+        "--masks",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="folder of <class>_<k>.png masks, or a COCO .json (default: predict them)",
+    )
+    p.add_argument(
+        "--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)"
+    )
+    p.add_argument(
+        "--print",
+        dest="to_print",
+        action="store_true",
+        help="also prepare a 3D print into OUT/print/ (as `autosweep print`)",
+    )
+    p.add_argument(
+        "--shell",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="with --print: hollow the print with this wall (default solid)",
+    )
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
-    cam = p.add_mutually_exclusive_group()
-    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known (default: the photo's EXIF 35 mm equivalent, else estimated)")
-    cam.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees, if known")
-    p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of the model in mm (default 100)")
+    _add_run_options(p, every_photo=False)
     _common(p)
     p.set_defaults(func=cmd_run)
 
+
+def _add_eval(sub) -> None:
     p = sub.add_parser(
         "eval",
         help="score the modeling stage on a synthetic set or on real photos with masks",
@@ -148,13 +225,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("set_dir", type=Path, metavar="SET_DIR")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="report folder")
-    p.add_argument("--masks", default="given", choices=["given", "predicted"], help="which masks to model from (default given)")
+    p.add_argument(
+        "--masks", default="given", choices=["given", "predicted"], help="which masks to model from (default given)"
+    )
     p.add_argument("--known-camera", action="store_true", help="give the true focal length instead of estimating it")
-    p.add_argument("--no-refine", dest="refine", action="store_false", help="with --masks predicted: skip GeoNet's boundary refinement")
+    p.add_argument(
+        "--no-refine",
+        dest="refine",
+        action="store_false",
+        help="with --masks predicted: skip GeoNet's boundary refinement",
+    )
     p.add_argument("--limit", type=int, default=None, metavar="N", help="only the first N scenes")
     _common(p)
     p.set_defaults(func=cmd_eval)
 
+
+def _add_synth(sub) -> None:
     p = sub.add_parser(
         "synth",
         help="render synthetic scenes with ground truth (training and evaluation data)",
@@ -164,17 +250,33 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("count", type=int, metavar="N", help="number of scenes")
-    p.add_argument("-o", "--out", type=Path, required=True, metavar="DIR", help="output folder (existing scenes are kept)")
+    p.add_argument(
+        "-o", "--out", type=Path, required=True, metavar="DIR", help="output folder (existing scenes are kept)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the whole set (default 0)")
     p.add_argument("--size", type=int, default=256, help="image width and height in pixels (default 256)")
-    p.add_argument("--families", type=lambda t: tuple(x.strip() for x in t.split(",") if x.strip()), default=(), metavar="LIST", help="comma-separated families (default: all)")
+    p.add_argument(
+        "--families",
+        type=lambda t: tuple(x.strip() for x in t.split(",") if x.strip()),
+        default=(),
+        metavar="LIST",
+        help="comma-separated families (default: all)",
+    )
     p.add_argument("--supersample", type=int, default=1, help="antialiasing factor 1..4 (default 1)")
     p.add_argument("--no-clutter", dest="clutter", action="store_false", help="leave out distractor objects")
-    p.add_argument("--busy", action="store_true", help="frame scenes as real photos often are: close-ups the frame cuts, a second object beside the first")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)")
+    p.add_argument(
+        "--busy",
+        action="store_true",
+        help="frame scenes as real photos often are: close-ups the frame cuts, a second object beside the first",
+    )
+    p.add_argument(
+        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)"
+    )
     _common(p)
     p.set_defaults(func=cmd_synth)
 
+
+def _add_batch(sub) -> None:
     p = sub.add_parser(
         "batch",
         help="run many photos (with masks) through `autosweep run` on a Dask cluster, resumable",
@@ -190,33 +292,49 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("inputs", type=Path, nargs="+", metavar="INPUT", help="photos, folders or .txt lists of photos")
     p.add_argument("-o", "--out", type=Path, required=True, metavar="OUT", help="output folder")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="local worker processes (default: 2 or the cores there are)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing dask.distributed scheduler, e.g. tcp://host:8786, instead of a local cluster")
-    p.add_argument("--masks-root", type=Path, default=None, metavar="DIR", help="folder with the masks of every photo, by photo name")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="local worker processes (default: 2 or the cores there are)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="an existing dask.distributed scheduler, e.g. tcp://host:8786, instead of a local cluster",
+    )
+    p.add_argument(
+        "--masks-root",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="folder with the masks of every photo, by photo name",
+    )
     p.add_argument("--resume", action="store_true", help="keep the photos already complete in OUT and run the rest")
-    cam = p.add_mutually_exclusive_group()
-    cam.add_argument("--focal-px", type=float, metavar="F", help="focal length in pixels, if known (every photo)")
-    cam.add_argument("--fov", type=float, metavar="DEG", help="vertical field of view in degrees, if known (every photo)")
-    p.add_argument("--size", type=float, default=100.0, metavar="MM", help="largest dimension of each model in mm (default 100)")
+    _add_run_options(p, every_photo=True)
     _common(p)
     p.set_defaults(func=cmd_batch)
 
+
+def _add_train(sub) -> None:
     p = sub.add_parser(
         "train",
         help="train a recognition network on `autosweep synth` data (CPU)",
         description="Train GeoNet (segmentation), its refinement or the straight/curved classifier from a TOML "
         "config; writes the checkpoint, log.jsonl and curves.png into the config's out folder.",
         epilog="example:\n  autosweep synth 5000 -o data/train --seed 1000 && autosweep synth 300 -o data/val --seed 2000\n"
-        "  autosweep train --config recognition/configs/geonet.toml\n",
+        "  autosweep train --config recognition/training/configs/geonet.toml\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", type=Path, default=None, metavar="FILE", help="TOML config (default: the built-in GeoNet config)")
+    p.add_argument(
+        "--config", type=Path, default=None, metavar="FILE", help="TOML config (default: the built-in GeoNet config)"
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="override the config's out folder")
     p.add_argument("--steps", type=int, default=None, help="override the config's step count")
     p.add_argument("--seed", type=int, default=None, help="override the config's seed")
     _common(p)
     p.set_defaults(func=cmd_train)
-    return parser
 
 
 def _say(args: argparse.Namespace, text: str) -> None:
@@ -225,10 +343,10 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    from .build import build_model
-    from .export import Format, write_outputs
-    from .graph import load_graph
-    from .staging import check_output_dir
+    from autosweep_cad.files.export import Format, write_outputs
+    from autosweep_cad.graph import load_graph
+    from autosweep_cad.solids.build import build_model
+    from autosweep_cad.staging import check_output_dir
 
     t0 = time.perf_counter()
     graph = load_graph(args.graph)
@@ -277,11 +395,11 @@ def _edit_usages() -> tuple[str, ...]:
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
-    from .build import build_model
-    from .edit import edit_graph
-    from .export import Format, write_outputs
-    from .graph import load_graph
-    from .staging import check_output_dir
+    from autosweep_cad.edit import edit_graph
+    from autosweep_cad.files.export import Format, write_outputs
+    from autosweep_cad.graph import load_graph
+    from autosweep_cad.solids.build import build_model
+    from autosweep_cad.staging import check_output_dir
 
     graph = load_graph(args.graph)
     check_output_dir(args.out)
@@ -297,13 +415,15 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
 
 def cmd_print(args: argparse.Namespace) -> int:
-    from .graph import load_graph
-    from .printing import PrintOptions, prepare_print
-    from .staging import check_output_dir
+    from autosweep_cad.graph import load_graph
+    from autosweep_cad.solids.printing import PrintOptions, prepare_print
+    from autosweep_cad.staging import check_output_dir
 
     graph = load_graph(args.graph)
     check_output_dir(args.out)
-    options = PrintOptions(shell_mm=args.shell, base=args.base, open_top=not args.closed, min_wall_mm=args.min_wall).check()
+    options = PrintOptions(
+        shell_mm=args.shell, base=args.base, open_top=not args.closed, min_wall_mm=args.min_wall
+    ).check()
     report = prepare_print(graph, args.out, options)
     for w in report.thin:
         print(f"warning: {w}", file=sys.stderr)
@@ -313,68 +433,8 @@ def cmd_print(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    import math
-
-    from recognition.run import run_photo, run_with_masks
-
-    if args.size is not None and not (0 < args.size < 1e5) or not math.isfinite(args.size):
-        raise BadInputError("--size", f"must be a positive length in mm (got {args.size})")
-    if args.focal_px is not None and not (args.focal_px > 0 and math.isfinite(args.focal_px)):
-        raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
-    if args.fov is not None and not 1 <= args.fov <= 170:
-        raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
-    print_options = None
-    if args.to_print:
-        from .printing import PrintOptions
-
-        print_options = PrintOptions(shell_mm=args.shell).check()
-    elif args.shell is not None:
-        raise BadInputError("--shell", "needs --print")
-    if args.masks is None:
-        report = run_photo(args.photo, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, refine=args.refine, print_options=print_options, overlap_imports=True)
-    else:
-        report = run_with_masks(args.photo, args.masks, args.out, focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, print_options=print_options)
-    for w in report.warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
-    _say(args, f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {report.focal_from}; {stages})")
-    return ExitCode.OK
-
-
-def cmd_eval(args: argparse.Namespace) -> int:
-    from recognition.evaluate import EvalConfig, evaluate
-
-    report = evaluate(args.set_dir, args.out, EvalConfig(known_camera=args.known_camera, masks=args.masks, limit=args.limit, refine=args.refine), progress=not args.quiet)
-    s = report["summary"]["all"]
-    _say(args, f"{s['modeled']}/{s['scenes']} scene(s) modeled, silhouette IoU {s.get('iou_mean', float('nan')):.3f} -> {args.out}/report.md")
-    return ExitCode.OK
-
-
-def cmd_synth(args: argparse.Namespace) -> int:
-    # The image side is imported only by the commands that use it.
-    from recognition.synth.engine import SynthConfig, generate
-
-    cfg = SynthConfig(count=args.count, seed=args.seed, size=args.size, families=args.families, supersample=args.supersample, clutter=args.clutter, busy=args.busy, workers=args.workers).check()
-    t0 = time.perf_counter()
-    summaries = generate(cfg, args.out, progress=not args.quiet)
-    dt = time.perf_counter() - t0
-    _say(args, f"{len(summaries)} scene(s) in {args.out} ({dt:.1f} s, {len(summaries) / max(dt, 1e-9):.1f} scenes/s)")
-    return ExitCode.OK
-
-
-def cmd_train(args: argparse.Namespace) -> int:
-    from recognition.train import load_config, train
-
-    cfg = load_config(args.config, out=args.out, steps=args.steps, seed=args.seed)
-    command = "autosweep train " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train"] else sys.argv[1:])
-    metrics = train(cfg, progress=not args.quiet, command=command.strip())
-    _say(args, f"trained {cfg.task} for {cfg.steps} steps -> {cfg.out}/{cfg.task}.pt; " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if k.endswith("mean") or k == "accuracy"))
-    return ExitCode.OK
-
-
 def _check_run_options(args: argparse.Namespace) -> None:
-    """The camera and size options of `batch` (as `run` checks them)."""
+    """The camera and size options of `run` and `batch` (added by :func:`_add_run_options`)."""
     import math
 
     if not (0 < args.size < 1e5 and math.isfinite(args.size)):
@@ -385,17 +445,122 @@ def _check_run_options(args: argparse.Namespace) -> None:
         raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from autosweep_cad.pipeline.run import run_photo, run_with_masks
+
+    _check_run_options(args)
+    print_options = None
+    if args.to_print:
+        from autosweep_cad.solids.printing import PrintOptions
+
+        print_options = PrintOptions(shell_mm=args.shell).check()
+    elif args.shell is not None:
+        raise BadInputError("--shell", "needs --print")
+    if args.masks is None:
+        report = run_photo(
+            args.photo,
+            args.out,
+            focal_px=args.focal_px,
+            fov_deg=args.fov,
+            size_mm=args.size,
+            refine=args.refine,
+            print_options=print_options,
+            overlap_imports=True,
+        )
+    else:
+        report = run_with_masks(
+            args.photo,
+            args.masks,
+            args.out,
+            focal_px=args.focal_px,
+            fov_deg=args.fov,
+            size_mm=args.size,
+            print_options=print_options,
+        )
+    for w in report.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
+    _say(
+        args,
+        f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {report.focal_from}; {stages})",
+    )
+    return ExitCode.OK
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from autosweep_cad.pipeline.evaluate import EvalConfig, evaluate
+
+    report = evaluate(
+        args.set_dir,
+        args.out,
+        EvalConfig(known_camera=args.known_camera, masks=args.masks, limit=args.limit, refine=args.refine),
+        progress=not args.quiet,
+    )
+    s = report["summary"]["all"]
+    _say(
+        args,
+        f"{s['modeled']}/{s['scenes']} scene(s) modeled, silhouette IoU {s.get('iou_mean', float('nan')):.3f} -> {args.out}/report.md",
+    )
+    return ExitCode.OK
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    # The image side is imported only by the commands that use it.
+    from recognition.synth.engine import SynthConfig, generate
+
+    cfg = SynthConfig(
+        count=args.count,
+        seed=args.seed,
+        size=args.size,
+        families=args.families,
+        supersample=args.supersample,
+        clutter=args.clutter,
+        busy=args.busy,
+        workers=args.workers,
+    ).check()
+    t0 = time.perf_counter()
+    summaries = generate(cfg, args.out, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    _say(args, f"{len(summaries)} scene(s) in {args.out} ({dt:.1f} s, {len(summaries) / max(dt, 1e-9):.1f} scenes/s)")
+    return ExitCode.OK
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from recognition.training.job import load_config
+    from recognition.training.loop import train
+
+    cfg = load_config(args.config, out=args.out, steps=args.steps, seed=args.seed)
+    command = "autosweep train " + " ".join(sys.argv[2:] if sys.argv[1:2] == ["train"] else sys.argv[1:])
+    metrics = train(cfg, progress=not args.quiet, command=command.strip())
+    _say(
+        args,
+        f"trained {cfg.task} for {cfg.steps} steps -> {cfg.out}/{cfg.task}.pt; "
+        + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if k.endswith("mean") or k == "accuracy"),
+    )
+    return ExitCode.OK
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
-    from recognition.batch import RunOptions, run_batch
+    from autosweep_cad.pipeline.batch import RunOptions, run_batch
 
     _check_run_options(args)
     result = run_batch(
-        args.inputs, args.out, workers=args.workers, scheduler=args.scheduler, masks_root=args.masks_root, resume=args.resume,
-        options=RunOptions(focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size), progress=not args.quiet, debug=args.debug,
+        args.inputs,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        masks_root=args.masks_root,
+        resume=args.resume,
+        options=RunOptions(focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size),
+        progress=not args.quiet,
+        debug=args.debug,
     )
     failed = result.failed
     done = len(result.records) - len(failed)
-    _say(args, f"{done}/{len(result.records)} photo(s) ok ({result.skipped} already done) in {result.seconds:.1f} s -> {args.out}/batch.jsonl")
+    _say(
+        args,
+        f"{done}/{len(result.records)} photo(s) ok ({result.skipped} already done) in {result.seconds:.1f} s -> {args.out}/batch.jsonl",
+    )
     for r in failed[:20]:
         print(f"failed: {r['input']}: {r['status']}: {r['message']}", file=sys.stderr)
     if len(failed) > 20:
@@ -426,5 +591,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             import traceback
 
             traceback.print_exc()
-        print(f"error: internal error: {type(err).__name__}: {err} (run with --debug for the traceback)", file=sys.stderr)
+        print(
+            f"error: internal error: {type(err).__name__}: {err} (run with --debug for the traceback)", file=sys.stderr
+        )
         return int(ExitCode.INTERNAL)

@@ -18,9 +18,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import BadInputError
+from autosweep_cad.errors import BadInputError
 
-__all__ = ["write_bytes_atomic", "write_text_atomic", "staged_dir", "check_output_dir"]
+__all__ = ["check_output_dir", "staged_dir", "write_bytes_atomic", "write_text_atomic"]
 
 
 def _existing_ancestor(path: Path) -> Path:

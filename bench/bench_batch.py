@@ -28,7 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from recognition.batch import RunOptions, run_batch  # noqa: E402
+from autosweep_cad.pipeline.batch import RunOptions, run_batch
 
 OPTIONS = RunOptions(fov_deg=40.0)
 
@@ -37,7 +37,9 @@ def _scenes(n: int, size: int, seed: int) -> list[Path]:
     from autosweep_cad.cli import main
 
     root = ROOT / "data" / f"bench-batch-{size}px-seed{seed}"
-    assert main(["synth", str(n), "-o", str(root), "--seed", str(seed), "--size", str(size), "--workers", "2", "-q"]) == 0
+    assert (
+        main(["synth", str(n), "-o", str(root), "--seed", str(seed), "--size", str(size), "--workers", "2", "-q"]) == 0
+    )
     return sorted(root.glob("scene_*"))[:n]
 
 
@@ -46,7 +48,9 @@ def _throughput(scenes: list[Path], workers: int) -> dict:
         t0 = time.perf_counter()
         result = run_batch(scenes, Path(tmp) / "out", workers=workers, options=OPTIONS, progress=False)
         wall = time.perf_counter() - t0
-        done = [os.stat(Path(tmp) / "out" / r["out"] / ".autosweep-done.json").st_mtime for r in result.records if r["out"]]
+        done = [
+            os.stat(Path(tmp) / "out" / r["out"] / ".autosweep-done.json").st_mtime for r in result.records if r["out"]
+        ]
     ok = sum(r["status"] == "ok" for r in result.records)
     span = max(done) - min(done) if len(done) > 1 else float("nan")
     return {
@@ -72,18 +76,27 @@ def _memory(scenes: list[Path]) -> dict:
         if r.get("worker"):
             per_worker.setdefault(r["worker"], []).append(r["rss_mb"])
     workers = []
-    for pid, series in per_worker.items():
+    for series in per_worker.values():
         series.sort()
         tenth = max(1, len(series) // 10)
-        workers.append({
-            "photos": len(series),
-            "peak_rss_mb_after_first_10pct": series[tenth - 1],
-            "peak_rss_mb_at_end": series[-1],
-            "growth_mb": round(series[-1] - series[tenth - 1], 1),
-            "growth_mb_per_100_photos": round(100 * (series[-1] - series[tenth - 1]) / max(1, len(series) - tenth), 1),
-        })
-    return {"photos": len(scenes), "ok": sum(r["status"] == "ok" for r in result.records), "wall_s": round(wall, 1),
-            "photos_per_s": round(len(scenes) / wall, 3), "workers": workers}
+        workers.append(
+            {
+                "photos": len(series),
+                "peak_rss_mb_after_first_10pct": series[tenth - 1],
+                "peak_rss_mb_at_end": series[-1],
+                "growth_mb": round(series[-1] - series[tenth - 1], 1),
+                "growth_mb_per_100_photos": round(
+                    100 * (series[-1] - series[tenth - 1]) / max(1, len(series) - tenth), 1
+                ),
+            }
+        )
+    return {
+        "photos": len(scenes),
+        "ok": sum(r["status"] == "ok" for r in result.records),
+        "wall_s": round(wall, 1),
+        "photos_per_s": round(len(scenes) / wall, 3),
+        "workers": workers,
+    }
 
 
 def main() -> None:
@@ -98,8 +111,12 @@ def main() -> None:
     scenes = _scenes(max(args.photos, args.load), args.size, args.seed)
     report = {
         "command": "python bench/bench_batch.py " + " ".join(sys.argv[1:]),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "nice": os.nice(0),
-                    "load_avg_at_start": [round(x, 2) for x in os.getloadavg()]},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "nice": os.nice(0),
+            "load_avg_at_start": [round(x, 2) for x in os.getloadavg()],
+        },
         "size_px": args.size,
         "seed": args.seed,
         "options": {"fov_deg": OPTIONS.fov_deg},

@@ -23,8 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autosweep_cad.build import build_model
-from autosweep_cad.export import write_outputs
+from autosweep_cad.files.export import write_outputs
 from autosweep_cad.graph import (
     Circle,
     CurveKind,
@@ -35,6 +34,7 @@ from autosweep_cad.graph import (
     Trajectory,
     TrajectoryPlane,
 )
+from autosweep_cad.solids.build import build_model
 
 RESULTS = Path(__file__).resolve().parent / "results" / "build.json"
 XZ = TrajectoryPlane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
@@ -87,7 +87,9 @@ def main() -> None:
             build = statistics.median(r[0] for r in rounds) / n
             export = statistics.median(r[1] for r in rounds) / n
             total = statistics.median(r[0] + r[1] for r in rounds) / n
-            rows.append({"frames": frames, "build_s_per_part": build, "export_s_per_part": export, "total_s_per_part": total})
+            rows.append(
+                {"frames": frames, "build_s_per_part": build, "export_s_per_part": export, "total_s_per_part": total}
+            )
     help_s = cold_help(7)
     result = {
         "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
@@ -100,7 +102,9 @@ def main() -> None:
     print("| frames | build s/part | export s/part | total s/part |")
     print("|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['frames']} | {r['build_s_per_part']:.3f} | {r['export_s_per_part']:.3f} | {r['total_s_per_part']:.3f} |")
+        print(
+            f"| {r['frames']} | {r['build_s_per_part']:.3f} | {r['export_s_per_part']:.3f} | {r['total_s_per_part']:.3f} |"
+        )
     print(f"\n`autosweep --help` cold start: {help_s:.3f} s (median of 7)")
 
 

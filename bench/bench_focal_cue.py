@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from recognition.labelling import label_instances
+from autosweep_cad.graph.camera import Intrinsics
+from autosweep_cad.pipeline.run import trajectory_classifier
 from recognition.masks import read_masks
-from recognition.modeling import DEFAULT_FOCAL_PER_SIDE, _downsample, _fit_all, _silhouette_iou
-from recognition.profile_fit import Intrinsics
-from recognition.run import trajectory_classifier
+from recognition.modeling import DEFAULT_FOCAL_PER_SIDE, downsample, fit_all, silhouette_iou
+from recognition.modeling.labelling import label_instances
 from recognition.synth.engine import SynthConfig, generate
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -34,7 +34,7 @@ GRID_DEG = np.linspace(20.0, 80.0, 13)
 
 
 def _profile(scene: Path, classifier) -> list[float] | None:
-    masks, _ = _downsample(read_masks(scene / "masks"), 128)
+    masks, _ = downsample(read_masks(scene / "masks"), 128)
     if any(not p.cls.is_cylinder for p in masks.profiles):
         return None
     labels = label_instances(masks)
@@ -43,12 +43,12 @@ def _profile(scene: Path, classifier) -> list[float] | None:
     target = masks.union()
     scores = []
     for fov in GRID_DEG:
-        k = Intrinsics(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width / 2, masks.height / 2)
+        k = Intrinsics.square(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width, masks.height)
         try:
-            fitted = _fit_all(masks, labels, k, [], curved)
-        except Exception:  # noqa: BLE001 - a failed fit scores as no fit
+            fitted = fit_all(masks, labels, k, [], curved)
+        except Exception:
             fitted = []
-        scores.append(_silhouette_iou(fitted, k, target) if fitted else -1.0)
+        scores.append(silhouette_iou(fitted, k, target) if fitted else -1.0)
     return scores
 
 
@@ -93,7 +93,9 @@ def main() -> None:
     (RESULTS / "focal_cue.json").write_text(json.dumps(out, indent=1) + "\n")
     print(f"{len(rows)} scenes without a rectangle profile")
     print(f"silhouette IoU range over FoV 20-80 deg: median {out['iou_range_median']:.3f}")
-    print(f"median focal error: best silhouette {100 * out['focal_err_median_best_silhouette']:.1f}%, default 1.2 x long side {100 * out['focal_err_median_default']:.1f}%")
+    print(
+        f"median focal error: best silhouette {100 * out['focal_err_median_best_silhouette']:.1f}%, default 1.2 x long side {100 * out['focal_err_median_default']:.1f}%"
+    )
 
 
 if __name__ == "__main__":

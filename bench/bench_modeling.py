@@ -4,7 +4,7 @@
 
 Generates the fixed, seeded synthetic set `autosweep synth COUNT --seed SEED` (clutter
 included, in a temporary folder, not committed) and scores it with the evaluation kit
-(`recognition.evaluate`, the code behind `autosweep eval`) twice, with the focal length
+(`autosweep_cad.pipeline.evaluate`, the code behind `autosweep eval`) twice, with the focal length
 given and estimated; then the real photos (`--real`, evaluation only: silhouette IoU
 against their masks); last, a whole warm `autosweep run --masks` on the sample mug, with
 its stages. Writes bench/results/modeling.json and prints the Markdown tables quoted in
@@ -18,7 +18,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from recognition.evaluate import EvalConfig, evaluate
+from autosweep_cad.pipeline.evaluate import EvalConfig, evaluate
 from recognition.synth.engine import SynthConfig, generate
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -30,7 +30,7 @@ def warm_run(repeats: int = 5) -> dict:
     import statistics
     import time
 
-    from recognition.run import run_with_masks
+    from autosweep_cad.pipeline.run import run_with_masks
 
     samples = Path(__file__).resolve().parents[1] / "samples"
     with tempfile.TemporaryDirectory() as tmp:
@@ -42,7 +42,12 @@ def warm_run(repeats: int = 5) -> dict:
             total.append(time.perf_counter() - t)
             for k, v in res.seconds.items():
                 stages.setdefault(k, []).append(v)
-    return {"photo": "samples/mug.jpg --masks samples/mug_masks (512 px)", "parts": len(res.graph.parts), "seconds_median": round(statistics.median(total), 3), "stage_seconds_mean": {k: round(statistics.mean(v), 3) for k, v in stages.items()}}
+    return {
+        "photo": "samples/mug.jpg --masks samples/mug_masks (512 px)",
+        "parts": len(res.graph.parts),
+        "seconds_median": round(statistics.median(total), 3),
+        "stage_seconds_mean": {k: round(statistics.mean(v), 3) for k, v in stages.items()},
+    }
 
 
 def main() -> None:
@@ -64,15 +69,26 @@ def main() -> None:
     (RESULTS / "modeling.json").write_text(json.dumps(out, indent=1) + "\n")
     for mode in ("given", "estimated"):
         print(f"\nfocal {mode}:\n")
-        print("| group | scenes | no part | silhouette IoU | 3D error median | 3D error mean | focal error median | valid | s/part |")
+        print(
+            "| group | scenes | no part | silhouette IoU | 3D error median | 3D error mean | focal error median | valid | s/part |"
+        )
         print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
         for g, s in out[mode].items():
-            pct = lambda k: f"{100 * s[k]:.2f}%" if k in s else "—"  # noqa: E731
-            print(f"| {g} | {s['scenes']} | {s['no_part'] + s['errors']} | {s.get('iou_mean', float('nan')):.3f} | {pct('err3d_median')} | {pct('err3d_mean')} | {pct('focal_err_median')} | {pct('valid_rate')} | {s.get('seconds_per_part_median', float('nan')):.2f} |")
+            pct = lambda k, s=s: f"{100 * s[k]:.2f}%" if k in s else "—"  # noqa: E731
+            print(
+                f"| {g} | {s['scenes']} | {s['no_part'] + s['errors']} | {s.get('iou_mean', float('nan')):.3f} | {pct('err3d_median')} | {pct('err3d_mean')} | {pct('focal_err_median')} | {pct('valid_rate')} | {s.get('seconds_per_part_median', float('nan')):.2f} |"
+            )
     w = out["warm_run"]
-    print(f"\nwarm run --masks, {w['photo']}, {w['parts']} parts: {w['seconds_median']:.2f} s; " + ", ".join(f"{k} {v:.2f}" for k, v in w["stage_seconds_mean"].items()))
+    print(
+        f"\nwarm run --masks, {w['photo']}, {w['parts']} parts: {w['seconds_median']:.2f} s; "
+        + ", ".join(f"{k} {v:.2f}" for k, v in w["stage_seconds_mean"].items())
+    )
     for r in out.get("real", []):
-        print(f"| {r['scene']} | {r['iou']:.3f} | {r['seconds']:.2f} |" if r["status"] == "ok" else f"| {r['scene']} | {r['status']} | |")
+        print(
+            f"| {r['scene']} | {r['iou']:.3f} | {r['seconds']:.2f} |"
+            if r["status"] == "ok"
+            else f"| {r['scene']} | {r['status']} | |"
+        )
 
 
 if __name__ == "__main__":

@@ -43,10 +43,9 @@ sys.path.insert(0, str(ROOT))
 
 from recognition.masks import MaskClass, load_photo, read_masks
 from recognition.metrics import MaskScores, mask_iou
-from recognition.segment import Segmenter
 from recognition.synth.engine import SynthConfig, generate, scene_masks
-from recognition.weights import WEIGHTS_DIR
-
+from recognition.vision.segment import Segmenter
+from recognition.vision.weights import WEIGHTS_DIR
 
 
 def score_set(scenes: list[Path], seg: Segmenter) -> dict:
@@ -66,7 +65,7 @@ def score_set(scenes: list[Path], seg: Segmenter) -> dict:
 
 
 def trajectory_accuracy(scenes: list[Path]) -> dict:
-    from recognition.run import trajectory_classifier
+    from autosweep_cad.pipeline.run import trajectory_classifier
 
     clf = trajectory_classifier()
     right = n = 0
@@ -77,7 +76,9 @@ def trajectory_accuracy(scenes: list[Path]) -> dict:
         from PIL import Image
 
         files = {e["file"]: np.asarray(Image.open(d / e["file"])) >= 128 for e in meta["instances"] if e["file"]}
-        prof = np.any([m for f, m in files.items() if "_profile_" in f] or [np.zeros(next(iter(files.values())).shape, bool)], 0)
+        prof = np.any(
+            [m for f, m in files.items() if "_profile_" in f] or [np.zeros(next(iter(files.values())).shape, bool)], 0
+        )
         for inst in meta["instances"]:
             if not inst["file"] or not inst["class"].endswith("_body"):
                 continue
@@ -88,12 +89,18 @@ def trajectory_accuracy(scenes: list[Path]) -> dict:
             n += 1
             by_truth[curved][0] += ok
             by_truth[curved][1] += 1
-    return {"bodies": n, "accuracy": round(right / max(n, 1), 4), "straight_accuracy": round(by_truth[False][0] / max(by_truth[False][1], 1), 4), "curved_accuracy": round(by_truth[True][0] / max(by_truth[True][1], 1), 4), "curved_bodies": by_truth[True][1]}
+    return {
+        "bodies": n,
+        "accuracy": round(right / max(n, 1), 4),
+        "straight_accuracy": round(by_truth[False][0] / max(by_truth[False][1], 1), 4),
+        "curved_accuracy": round(by_truth[True][0] / max(by_truth[True][1], 1), 4),
+        "curved_bodies": by_truth[True][1],
+    }
 
 
 def real_photos(real: Path, out: Path) -> list[dict]:
-    from recognition.preview import model_silhouette
-    from recognition.run import run_photo, segmenter
+    from autosweep_cad.pipeline.preview import model_silhouette
+    from autosweep_cad.pipeline.run import run_photo, segmenter
 
     rows = []
     for d in sorted(p for p in real.iterdir() if (p / "masks").is_dir()):
@@ -111,7 +118,7 @@ def real_photos(real: Path, out: Path) -> list[dict]:
             row["model_iou"] = round(mask_iou(model_silhouette(res.graph), truth), 4)
             row["parts"] = len(res.graph.parts)
             row["status"] = "ok"
-        except Exception as err:  # noqa: BLE001 - a benchmark reports every failure and goes on
+        except Exception as err:
             row.update(status="error", message=f"{type(err).__name__}: {err}")
         rows.append(row)
     return rows
@@ -120,7 +127,7 @@ def real_photos(real: Path, out: Path) -> list[dict]:
 _PEAK = """
 import resource, sys, numpy as np, torch
 sys.path.insert(0, {root!r})
-from recognition.segment import Segmenter
+from recognition.vision.segment import Segmenter
 img = np.asarray(__import__('PIL.Image', fromlist=['Image']).open({photo!r}).convert('RGB'))
 seg = Segmenter()
 seg(img)
@@ -129,7 +136,7 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
 
 
 def timing(photo512: Path, tmp: Path) -> dict:
-    from recognition.run import run_photo, segmenter
+    from autosweep_cad.pipeline.run import run_photo, segmenter
 
     img = load_photo(photo512)
     seg = segmenter(True)
@@ -140,7 +147,14 @@ def timing(photo512: Path, tmp: Path) -> dict:
         s = seg(img)
         times.append(time.perf_counter() - t)
         stage1.append(s.seconds["segment"])
-    peak = float(subprocess.run([sys.executable, "-c", _PEAK.format(root=str(ROOT), photo=str(photo512))], capture_output=True, text=True, check=True).stdout.split()[-1])
+    peak = float(
+        subprocess.run(
+            [sys.executable, "-c", _PEAK.format(root=str(ROOT), photo=str(photo512))],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()[-1]
+    )
     run_photo(photo512, tmp / "warm0")
     warm = []
     for i in range(3):
@@ -150,7 +164,10 @@ def timing(photo512: Path, tmp: Path) -> dict:
     cold = []
     for i in range(3):
         t = time.perf_counter()
-        subprocess.run([str(Path(sys.executable).with_name("autosweep")), "run", str(photo512), "-o", str(tmp / f"cold{i}"), "-q"], check=True)
+        subprocess.run(
+            [str(Path(sys.executable).with_name("autosweep")), "run", str(photo512), "-o", str(tmp / f"cold{i}"), "-q"],
+            check=True,
+        )
         cold.append(time.perf_counter() - t)
     return {
         "photo": f"{img.shape[1]}x{img.shape[0]}",
@@ -181,7 +198,11 @@ def main() -> None:
         generate(SynthConfig(count=args.count, seed=args.seed, size=256), tmp / "set", progress=False)
         scenes = sorted(p for p in (tmp / "set").glob("scene_*") if (p / "scene.json").is_file())
         variants = {"stage 1 only": Segmenter(refine=False), "refined: prob + edge + contour (shipped)": Segmenter()}
-        for name, label in (("refine_prob", "refined: prob only"), ("refine_edge", "refined: prob + edge"), ("refine_plain", "refined: all inputs, plain convs")):
+        for name, label in (
+            ("refine_prob", "refined: prob only"),
+            ("refine_edge", "refined: prob + edge"),
+            ("refine_plain", "refined: all inputs, plain convs"),
+        ):
             ckpt = args.ablation / name / "refine.pt"
             if ckpt.is_file():
                 variants[label] = Segmenter(refine=ckpt)
@@ -191,12 +212,18 @@ def main() -> None:
             seed = args.seed + 500
             generate(SynthConfig(count=args.trajectory_count, seed=seed, size=256), tmp / "traj", progress=False)
             more = sorted(p for p in (tmp / "traj").glob("scene_*") if (p / "scene.json").is_file())
-            out["trajectory_large"] = {"set": f"autosweep synth {args.trajectory_count} --seed {seed} --size 256", **trajectory_accuracy(more)}
+            out["trajectory_large"] = {
+                "set": f"autosweep synth {args.trajectory_count} --seed {seed} --size 256",
+                **trajectory_accuracy(more),
+            }
         if args.busy_count:
             seed = args.seed + 700
             generate(SynthConfig(count=args.busy_count, seed=seed, size=256, busy=True), tmp / "busy", progress=False)
             busy = sorted(p for p in (tmp / "busy").glob("scene_*") if (p / "scene.json").is_file())
-            out["busy"] = {"set": f"autosweep synth {args.busy_count} --seed {seed} --size 256 --busy", **score_set(busy, variants["refined: prob + edge + contour (shipped)"])}
+            out["busy"] = {
+                "set": f"autosweep synth {args.busy_count} --seed {seed} --size 256 --busy",
+                **score_set(busy, variants["refined: prob + edge + contour (shipped)"]),
+            }
         if args.real.is_dir():
             out["real"] = real_photos(args.real, RESULTS / "recognition-real")
         if not args.skip_time:
@@ -210,18 +237,30 @@ def main() -> None:
     print("| variant | mean IoU | " + " | ".join(f"IoU {c}" for c in classes) + " | AP@0.5 | AP@0.7 | AP@0.9 |")
     print("|---|" + "---:|" * (len(classes) + 4))
     for label, s in out["masks"].items():
-        print(f"| {label} | {s['iou_mean']:.3f} | " + " | ".join(f"{s.get('iou_' + c, float('nan')):.3f}" for c in classes) + f" | {s['ap50_mean']:.3f} | {s['ap70_mean']:.3f} | {s['ap90_mean']:.3f} |")
+        print(
+            f"| {label} | {s['iou_mean']:.3f} | "
+            + " | ".join(f"{s.get('iou_' + c, float('nan')):.3f}" for c in classes)
+            + f" | {s['ap50_mean']:.3f} | {s['ap70_mean']:.3f} | {s['ap90_mean']:.3f} |"
+        )
     if "busy" in out:
         b = out["busy"]
-        print(f"\nshipped network on {b['set']}: mean IoU {b['iou_mean']:.3f}, AP@0.5 {b['ap50_mean']:.3f}, AP@0.7 {b['ap70_mean']:.3f}, AP@0.9 {b['ap90_mean']:.3f}")
+        print(
+            f"\nshipped network on {b['set']}: mean IoU {b['iou_mean']:.3f}, AP@0.5 {b['ap50_mean']:.3f}, AP@0.7 {b['ap70_mean']:.3f}, AP@0.9 {b['ap90_mean']:.3f}"
+        )
     t = out["trajectory"]
-    print(f"\ntrajectory classifier: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})")
+    print(
+        f"\ntrajectory classifier: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})"
+    )
     if "trajectory_large" in out:
         t = out["trajectory_large"]
-        print(f"trajectory classifier on {t['set']}: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})")
+        print(
+            f"trajectory classifier on {t['set']}: {t['accuracy']:.3f} on {t['bodies']} bodies (straight {t['straight_accuracy']:.3f}, curved {t['curved_accuracy']:.3f} of {t['curved_bodies']})"
+        )
     for r in out.get("real", []):
         if r["status"] == "ok":
-            print(f"| {r['photo']} | {r['size']} | {r['body_iou']:.3f} | {r['profile_iou']:.3f} | {r['model_iou']:.3f} | {r['parts']} |")
+            print(
+                f"| {r['photo']} | {r['size']} | {r['body_iou']:.3f} | {r['profile_iou']:.3f} | {r['model_iou']:.3f} | {r['parts']} |"
+            )
         else:
             print(f"| {r['photo']} | {r['size']} | {r['status']}: {r['message']} |")
     if "time" in out:

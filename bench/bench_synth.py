@@ -33,7 +33,11 @@ def main() -> None:
         generate(SynthConfig(count=warm, seed=1, size=args.size, workers=args.workers), Path(tmp), progress=False)
         t1 = time.perf_counter()
         # Same folder, more scenes: the first `warm` are kept, the rest are new work.
-        summaries = generate(SynthConfig(count=warm + args.count, seed=1, size=args.size, workers=args.workers), Path(tmp), progress=False)
+        summaries = generate(
+            SynthConfig(count=warm + args.count, seed=1, size=args.size, workers=args.workers),
+            Path(tmp),
+            progress=False,
+        )
         t2 = time.perf_counter()
         files = sum(1 for _ in Path(tmp).rglob("*") if _.is_file())
         size_mb = sum(p.stat().st_size for p in Path(tmp).rglob("*") if p.is_file()) / 1e6

@@ -5,7 +5,7 @@
 Scores the shipped GeoNet (+ refinement) on the first COUNT scenes of an `autosweep synth`
 validation set (seed 2000: neither the training set nor the benchmark's test set) for a
 range of thresholds, and prints mean mask IoU and AP@0.7 for each. The threshold with the
-best mean IoU becomes ``recognition.segment.MIN_SCORE``. Real photos are never used.
+best mean IoU becomes ``recognition.vision.segment.MIN_SCORE``. Real photos are never used.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_recognition import score_set  # noqa: E402
+from bench_recognition import score_set
 
-from recognition.segment import Segmenter  # noqa: E402
+from recognition.vision.segment import Segmenter
 
 
 def main() -> None:

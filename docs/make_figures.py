@@ -16,7 +16,7 @@ import numpy as np
 from PIL import Image
 
 from autosweep_cad.graph import load_graph
-from recognition.preview import frame_camera, render_graph
+from autosweep_cad.pipeline.preview import frame_camera, render_graph
 
 ROOT = Path(__file__).resolve().parent.parent
 ORDER = ["mug", "tap", "lamp", "book", "bent_bar"]
@@ -31,7 +31,9 @@ def samples_strip(size: int = 320) -> np.ndarray:
     return np.concatenate(tiles, axis=1)
 
 
-def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: int = 6, busy: bool = False) -> np.ndarray:
+def contact_sheet(
+    count: int = 24, seed: int = 2026, size: int = 256, columns: int = 6, busy: bool = False
+) -> np.ndarray:
     """Images with their instance masks tinted over them, from a fresh synthetic set."""
     import json
     import tempfile
@@ -46,7 +48,12 @@ def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: i
             img = np.asarray(Image.open(d / "image.jpg").convert("RGB"))
             meta = json.loads((d / "scene.json").read_text())
             over = img.astype(float).copy()
-            palette = {"cylinder_body": (255, 80, 60), "cuboid_body": (60, 140, 255), "cylinder_profile": (255, 230, 0), "cuboid_profile": (0, 255, 200)}
+            palette = {
+                "cylinder_body": (255, 80, 60),
+                "cuboid_body": (60, 140, 255),
+                "cylinder_profile": (255, 230, 0),
+                "cuboid_profile": (0, 255, 200),
+            }
             for e in sorted((e for e in meta["instances"] if e["file"]), key=lambda e: e["class"].endswith("profile")):
                 m = np.asarray(Image.open(d / e["file"])) >= 128
                 over[m] = 0.45 * over[m] + 0.55 * np.array(palette[e["class"]])
@@ -57,11 +64,13 @@ def contact_sheet(count: int = 24, seed: int = 2026, size: int = 256, columns: i
 
 # --------------------------------------------------------------------------- issue 6: edit, scripts, print, texture
 
+
 def render_mesh(vertices, faces, camera, *, rgb=(0.7, 0.7, 0.7), face_rgb=None, uv=None, texture=None, supersample=2):
     """sRGB image of a triangle mesh through ``camera``: one colour, a colour per face
     (sRGB 0..1), or a texture (``uv`` : (n, 2), v up; ``texture`` : (h, w, 3) uint8)."""
-    from recognition.render import Intrinsics, rasterize, world_to_camera
-    from recognition.shading import Light, linear_to_srgb, pixel_normals, shade, srgb_to_linear
+    from autosweep_cad.graph.camera import Intrinsics, world_to_camera
+    from recognition.raster import rasterize
+    from recognition.synth.shading import Light, linear_to_srgb, pixel_normals, shade, srgb_to_linear
 
     k = Intrinsics.of(camera).scaled(supersample)
     vc = world_to_camera(vertices, camera.world_from_camera)
@@ -119,10 +128,15 @@ def edit_figure(size: int = 300) -> np.ndarray:
     mug = load_graph(ROOT / "samples" / "mug.json")
     edits = [
         ("samples/mug.json", []),
-        ("--set body_0.profile.radius=52\n--op height:body_0:125", [("set", "body_0.profile.radius=52"), ("op", "height:body_0:125")]),
+        (
+            "--set body_0.profile.radius=52\n--op height:body_0:125",
+            [("set", "body_0.profile.radius=52"), ("op", "height:body_0:125")],
+        ),
         ("--op taper:body_0:0.65", [("op", "taper:body_0:0.65")]),
-        ("--op swap:body_0 --op duplicate:handle_0:handle_1\n--op rotate:handle_1:z:180:0,0,0",
-         [("op", "swap:body_0"), ("op", "duplicate:handle_0:handle_1"), ("op", "rotate:handle_1:z:180:0,0,0")]),
+        (
+            "--op swap:body_0 --op duplicate:handle_0:handle_1\n--op rotate:handle_1:z:180:0,0,0",
+            [("op", "swap:body_0"), ("op", "duplicate:handle_0:handle_1"), ("op", "rotate:handle_1:z:180:0,0,0")],
+        ),
     ]
     graphs = [edit_graph(mug, e) for _, e in edits]
     cam = frame_camera(graphs[1], width=size, height=size, elevation_deg=20, azimuth_deg=-70)
@@ -137,8 +151,8 @@ def scripts_figure(size: int = 300) -> np.ndarray:
 
     from build123d import import_step
 
-    from autosweep_cad.mesh import mesh_solid
-    from autosweep_cad.scripts import cadquery_script
+    from autosweep_cad.files.scripts import cadquery_script
+    from autosweep_cad.solids.mesh import mesh_solid
 
     lamp = load_graph(ROOT / "samples" / "lamp.json")
     text = cadquery_script(lamp)
@@ -160,7 +174,12 @@ def scripts_figure(size: int = 300) -> np.ndarray:
         offset += len(m.vertices)
     v, f, c = np.concatenate(verts), np.concatenate(faces), np.concatenate(face_rgb)
     cam = frame_camera(lamp, width=size, height=size)
-    tiles.append(_label(render_mesh(v, f, cam, face_rgb=c), 'model_cadquery.py with\nSHADE_0 "radius": 80.0,\nBASE_0 "scales": [1.0, 0.45]'))
+    tiles.append(
+        _label(
+            render_mesh(v, f, cam, face_rgb=c),
+            'model_cadquery.py with\nSHADE_0 "radius": 80.0,\nBASE_0 "scales": [1.0, 0.45]',
+        )
+    )
     return np.concatenate(tiles, axis=1)
 
 
@@ -169,8 +188,8 @@ def print_figure(size: int = 300) -> np.ndarray:
     from build123d import Box, Location
 
     from autosweep_cad.graph import Camera
-    from autosweep_cad.mesh import mesh_solid
-    from autosweep_cad.printing import PrintOptions, make_print
+    from autosweep_cad.solids.mesh import mesh_solid
+    from autosweep_cad.solids.printing import PrintOptions, make_print
 
     mug = load_graph(ROOT / "samples" / "mug.json")
     fused, _, report = make_print(mug, PrintOptions(shell_mm=2.0))
@@ -194,11 +213,11 @@ def texture_figure(size: int = 300) -> np.ndarray:
     import math
     import tempfile
 
-    from autosweep_cad.build import build_model
-    from autosweep_cad.export import mesh_model
-    from autosweep_cad.texture import project_photo
+    from autosweep_cad.files.export import mesh_model
+    from autosweep_cad.files.texture import project_photo
+    from autosweep_cad.pipeline.run import run_with_masks
+    from autosweep_cad.solids.build import build_model
     from recognition.masks import load_photo
-    from recognition.run import run_with_masks
 
     photo = load_photo(ROOT / "samples" / "mug.jpg")
     with tempfile.TemporaryDirectory() as tmp:
@@ -235,11 +254,15 @@ if __name__ == "__main__":
         print("wrote docs/samples.png")
     if "contact" in wanted:
         # A 256-colour palette keeps the 1536x2048 sheet under 1 MB as PNG.
-        sheet = Image.fromarray(contact_sheet()).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        sheet = Image.fromarray(contact_sheet()).quantize(
+            colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+        )
         sheet.save(ROOT / "docs" / "synth_contact_sheet.png", optimize=True)
         print("wrote docs/synth_contact_sheet.png")
     if "busy" in wanted:
-        sheet = Image.fromarray(contact_sheet(12, busy=True)).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        sheet = Image.fromarray(contact_sheet(12, busy=True)).quantize(
+            colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+        )
         sheet.save(ROOT / "docs" / "synth_busy_sheet.png", optimize=True)
         print("wrote docs/synth_busy_sheet.png")
     for name in wanted:

@@ -48,7 +48,13 @@ def main() -> None:
         t, e = t + tt, e + ee
         offset += rows[-1]["seconds"] / 60
     ax = axes[0]
-    for key, label in (("iou_mean", "mean mask IoU"), ("iou_cylinder_body", "cylinder body IoU"), ("iou_cuboid_body", "cuboid body IoU"), ("iou_cylinder_profile", "cylinder profile IoU"), ("ap70_mean", "AP@0.7")):
+    for key, label in (
+        ("iou_mean", "mean mask IoU"),
+        ("iou_cylinder_body", "cylinder body IoU"),
+        ("iou_cuboid_body", "cuboid body IoU"),
+        ("iou_cylinder_profile", "cylinder profile IoU"),
+        ("ap70_mean", "AP@0.7"),
+    ):
         ax.plot(t, [x.get(key) for x in e], "o-", ms=3, label=label)
     for x in starts:
         ax.axvline(x, color="gray", ls=":", lw=1)
@@ -56,7 +62,12 @@ def main() -> None:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     for ax, names, keys, title in (
-        (axes[1], ("refine", "refine_edge", "refine_prob", "refine_plain"), ("iou_refined",), "refinement: whole-instance IoU"),
+        (
+            axes[1],
+            ("refine", "refine_edge", "refine_prob", "refine_plain"),
+            ("iou_refined",),
+            "refinement: whole-instance IoU",
+        ),
         (axes[2], ("trajectory",), ("accuracy", "curved_recall"), "trajectory LeNet"),
     ):
         for name in names:

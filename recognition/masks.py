@@ -16,16 +16,16 @@ import json
 import math
 import re
 import struct
-from warnings import catch_warnings, simplefilter
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
+from warnings import catch_warnings, simplefilter
 
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
 
-__all__ = ["MaskClass", "Instance", "MaskSet", "MaskError", "read_masks", "write_masks", "load_photo", "exif_focal_px"]
+__all__ = ["Instance", "MaskClass", "MaskError", "MaskSet", "exif_focal_px", "load_photo", "read_masks", "write_masks"]
 
 _NAME = re.compile(r"^(cylinder_body|cylinder_profile|cuboid_body|cuboid_profile)_(\d{1,4})\.png$")
 #: Components smaller than this share of the image are specks and are dropped.
@@ -105,7 +105,18 @@ class MaskSet:
 #: Anything else is refused unread: EPS, for one, would run Ghostscript.
 IMAGE_FORMATS = ("JPEG", "PNG", "WEBP", "TIFF", "BMP")
 #: What Pillow's decoders raise on a damaged file (besides OSError), turned into BadInputError.
-_DECODE_ERRORS = (OSError, ValueError, SyntaxError, EOFError, IndexError, TypeError, KeyError, ZeroDivisionError, struct.error, MemoryError)
+_DECODE_ERRORS = (
+    OSError,
+    ValueError,
+    SyntaxError,
+    EOFError,
+    IndexError,
+    TypeError,
+    KeyError,
+    ZeroDivisionError,
+    struct.error,
+    MemoryError,
+)
 
 
 def _decode(path: Path, error: type[BadInputError], *, orient: bool):
@@ -127,7 +138,9 @@ def _decode(path: Path, error: type[BadInputError], *, orient: bool):
         try:
             im = Image.open(path, formats=IMAGE_FORMATS)
         except Image.DecompressionBombError as err:
-            raise error(str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)") from err
+            raise error(
+                str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)"
+            ) from err
         except UnidentifiedImageError as err:
             raise error(str(path), "not a readable image (JPEG, PNG, WebP, TIFF or BMP)") from err
         except _DECODE_ERRORS as err:
@@ -139,7 +152,9 @@ def _decode(path: Path, error: type[BadInputError], *, orient: bool):
                 im.load()
                 return ImageOps.exif_transpose(im) if orient else im.copy()
             except Image.DecompressionBombError as err:
-                raise error(str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)") from err
+                raise error(
+                    str(path), f"refused: over the {MAX_PIXELS // 1_000_000} MP limit (decompression bomb guard)"
+                ) from err
             except _DECODE_ERRORS as err:
                 raise error(str(path), f"damaged or truncated image ({type(err).__name__})") from err
 
@@ -171,7 +186,7 @@ def load_photo(path: Path) -> np.ndarray:
 
     path = Path(path)
     im = _to_8bit(_decode(path, BadInputError, orient=True))
-    if im.mode == "P" and "transparency" in im.info or im.mode in ("RGBA", "LA", "PA", "RGBa", "La"):
+    if (im.mode == "P" and "transparency" in im.info) or im.mode in ("RGBA", "LA", "PA", "RGBa", "La"):
         rgba = im.convert("RGBA")
         white = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
         im = Image.alpha_composite(white, rgba)
@@ -201,6 +216,8 @@ def exif_focal_px(path: Path) -> float | None:
             w, h = im.size
     except (OSError, ValueError, SyntaxError):
         return None
+    if f35 is None:  # tag absent
+        return None
     try:
         f35 = float(f35)
     except (TypeError, ValueError):
@@ -210,7 +227,7 @@ def exif_focal_px(path: Path) -> float | None:
     return f35 * math.hypot(w, h) / FILM_DIAGONAL_MM
 
 
-def _read_png_mask(path: Path) -> np.ndarray:
+def read_png_mask(path: Path) -> np.ndarray:
     im = _decode(path, MaskError, orient=False)
     if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
         rgba = np.asarray(im.convert("LA"))
@@ -232,7 +249,9 @@ def _clean(mask: np.ndarray, source: str, warnings: list[str]) -> np.ndarray:
     speck = SPECK_FRACTION * mask.size
     big = np.flatnonzero(sizes >= speck) + 1
     if len(big) > 1:
-        raise MaskError(source, f"has {len(big)} separate regions; one instance must be one region (split it into several files)")
+        raise MaskError(
+            source, f"has {len(big)} separate regions; one instance must be one region (split it into several files)"
+        )
     if len(big) == 0:
         big = np.array([int(np.argmax(sizes)) + 1])
     warnings.append(f"{source}: dropped {n - 1} speck(s) of under {int(speck)} px")
@@ -257,8 +276,11 @@ def read_masks(source: Path, *, shape: tuple[int, int] | None = None) -> MaskSet
     for p in files:
         m = _NAME.match(p.name)
         if not m:
-            raise MaskError(str(p), "name is not <class>_<k>.png with class cylinder_body, cylinder_profile, cuboid_body or cuboid_profile")
-        mask = _read_png_mask(p)
+            raise MaskError(
+                str(p),
+                "name is not <class>_<k>.png with class cylinder_body, cylinder_profile, cuboid_body or cuboid_profile",
+            )
+        mask = read_png_mask(p)
         if shape is not None and mask.shape != tuple(shape):
             raise MaskError(str(p), f"is {mask.shape[1]}x{mask.shape[0]} but the photo is {shape[1]}x{shape[0]}")
         cls = MaskClass(m.group(1))
@@ -284,7 +306,12 @@ def _finish(instances: list[Instance], warnings: list[str], source: Path) -> Mas
 
 
 def _coco_size(value: object, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) or not 16 <= value <= MAX_PIXELS // 16:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or value != int(value)
+        or not 16 <= value <= MAX_PIXELS // 16
+    ):
         raise MaskError(where, f"must be a whole number of pixels, 16..{MAX_PIXELS // 16} (got {value!r:.40})")
     return int(value)
 
@@ -321,28 +348,43 @@ def _coco_rle_mask(counts: list, shape: tuple[int, int], where: str) -> np.ndarr
     return flat.reshape(w, h).T  # COCO RLE is column-major
 
 
-def _read_coco(path: Path, shape: tuple[int, int] | None) -> MaskSet:
+def _coco_document(path: Path) -> tuple[dict, dict[object, object]]:
+    """The decoded COCO file and its category id -> name map (MaskError naming the file)."""
     try:
         doc = json.loads(path.read_bytes())
     except (OSError, ValueError, RecursionError) as err:
         raise MaskError(str(path), "not a COCO instance-segmentation JSON (cannot be read as JSON)") from err
     shape_text = "needs categories and annotations lists"
-    if not isinstance(doc, dict) or not isinstance(doc.get("categories"), list) or not isinstance(doc.get("annotations"), list):
+    if (
+        not isinstance(doc, dict)
+        or not isinstance(doc.get("categories"), list)
+        or not isinstance(doc.get("annotations"), list)
+    ):
         raise MaskError(str(path), f"not a COCO instance-segmentation JSON ({shape_text})")
     cats: dict[object, object] = {}
     for c in doc["categories"]:
         if not isinstance(c, dict) or not isinstance(c.get("id"), (int, str)) or "name" not in c:
             raise MaskError(f"{path}: categories", "each category needs an id and a name")
         cats[c["id"]] = c["name"]
-    anns = doc["annotations"]
-    if len(anns) > MAX_INSTANCES:
-        raise MaskError(str(path), f"has {len(anns)} annotations; at most {MAX_INSTANCES} masks are read for one photo")
+    if len(doc["annotations"]) > MAX_INSTANCES:
+        raise MaskError(
+            str(path),
+            f"has {len(doc['annotations'])} annotations; at most {MAX_INSTANCES} masks are read for one photo",
+        )
+    return doc, cats
+
+
+def _coco_shape(path: Path, doc: dict, shape: tuple[int, int] | None) -> tuple[int, int]:
+    """The masks' (height, width): the photo's, checked against the file's images entry."""
     images = doc.get("images") or []
-    if not isinstance(images, list) or images and not isinstance(images[0], dict):
+    if not isinstance(images, list) or (images and not isinstance(images[0], dict)):
         raise MaskError(f"{path}: images", "must be a list of objects with width and height")
     size = None
     if images:
-        size = (_coco_size(images[0].get("height"), f"{path}: images[0].height"), _coco_size(images[0].get("width"), f"{path}: images[0].width"))
+        size = (
+            _coco_size(images[0].get("height"), f"{path}: images[0].height"),
+            _coco_size(images[0].get("width"), f"{path}: images[0].width"),
+        )
     if shape is None:
         if size is None:
             raise MaskError(str(path), "has no images entry to take the size from")
@@ -352,26 +394,38 @@ def _read_coco(path: Path, shape: tuple[int, int] | None) -> MaskSet:
     h, w = shape
     if h * w > MAX_PIXELS:
         raise MaskError(str(path), f"{w}x{h} is over the {MAX_PIXELS // 1_000_000} MP limit")
+    return h, w
+
+
+def _coco_annotation(
+    ann: object, cats: dict[object, object], shape: tuple[int, int], where: str
+) -> tuple[MaskClass, np.ndarray]:
+    """One annotation's class and full-size mask."""
+    if not isinstance(ann, dict):
+        raise MaskError(where, "must be an object")
+    cat = ann.get("category_id")
+    name = cats.get(cat) if isinstance(cat, (int, str)) else None
+    try:
+        cls = MaskClass(name)
+    except ValueError as err:
+        raise MaskError(where, f"category {name!r:.40} is not one of {', '.join(c.value for c in MaskClass)}") from err
+    seg = ann.get("segmentation")
+    if isinstance(seg, list):
+        return cls, _coco_polygon_mask(seg, shape, where)
+    if isinstance(seg, dict) and isinstance(seg.get("counts"), list):
+        return cls, _coco_rle_mask(seg["counts"], shape, where)
+    raise MaskError(where, "segmentation must be polygons or uncompressed RLE")
+
+
+def _read_coco(path: Path, shape: tuple[int, int] | None) -> MaskSet:
+    doc, cats = _coco_document(path)
+    h, w = _coco_shape(path, doc, shape)
     warnings: list[str] = []
     instances = []
     counters: dict[MaskClass, int] = {}
-    for n, ann in enumerate(anns):
+    for n, ann in enumerate(doc["annotations"]):
         where = f"{path}: annotation {n}"
-        if not isinstance(ann, dict):
-            raise MaskError(where, "must be an object")
-        cat = ann.get("category_id")
-        name = cats.get(cat) if isinstance(cat, (int, str)) else None
-        try:
-            cls = MaskClass(name)
-        except ValueError as err:
-            raise MaskError(where, f"category {name!r:.40} is not one of {', '.join(c.value for c in MaskClass)}") from err
-        seg = ann.get("segmentation")
-        if isinstance(seg, list):
-            mask = _coco_polygon_mask(seg, (h, w), where)
-        elif isinstance(seg, dict) and isinstance(seg.get("counts"), list):
-            mask = _coco_rle_mask(seg["counts"], (h, w), where)
-        else:
-            raise MaskError(where, "segmentation must be polygons or uncompressed RLE")
+        cls, mask = _coco_annotation(ann, cats, (h, w), where)
         if not mask.any():
             warnings.append(f"{where} is empty, skipped")
             continue

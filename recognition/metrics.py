@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .masks import MaskClass
+from recognition.masks import MaskClass
 
 __all__ = ["MaskScores", "mask_iou"]
 
@@ -23,6 +23,8 @@ CLASSES = tuple(MaskClass)
 
 
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks of one shape; two empty masks agree
+    (1.0). The one mask IoU of the project: metrics, modeling and evaluation use it."""
     union = np.logical_or(a, b).sum()
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
 

@@ -21,7 +21,9 @@ SAMPLES = sorted((ROOT / "samples").glob("*.json"))
 XZ = TrajectoryPlane(origin=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))
 
 
-def cylinder(name="body_0", radius=10.0, points=((0, 0, 0), (0, 0, 100)), scales=(1.0, 1.0), curve=CurveKind.LINE, plane=XZ, **kw) -> Part:
+def cylinder(
+    name="body_0", radius=10.0, points=((0, 0, 0), (0, 0, 100)), scales=(1.0, 1.0), curve=CurveKind.LINE, plane=XZ, **kw
+) -> Part:
     return Part(
         name=name,
         kind=PartKind.CYLINDER,
@@ -32,7 +34,17 @@ def cylinder(name="body_0", radius=10.0, points=((0, 0, 0), (0, 0, 100)), scales
     )
 
 
-def cuboid(name="box_0", width=20.0, height=10.0, points=((0, 0, 0), (0, 0, 50)), scales=(1.0, 1.0), curve=CurveKind.LINE, angle_deg=0.0, plane=XZ, **kw) -> Part:
+def cuboid(
+    name="box_0",
+    width=20.0,
+    height=10.0,
+    points=((0, 0, 0), (0, 0, 50)),
+    scales=(1.0, 1.0),
+    curve=CurveKind.LINE,
+    angle_deg=0.0,
+    plane=XZ,
+    **kw,
+) -> Part:
     return Part(
         name=name,
         kind=PartKind.CUBOID,
@@ -96,3 +108,16 @@ def read_step_parts(path: Path) -> dict[str, object]:
     for i in range(1, roots.Length() + 1):
         walk(roots.Value(i))
     return found
+
+
+def styled_scene(tmp_path: Path, *, style: str, family: str, size: int = 256) -> Path:
+    """The first scene of a fixed seed whose style is ``style`` (deterministic)."""
+    from recognition.synth.engine import SynthConfig, scene_seed, write_scene
+    from recognition.synth.scene import make_scene
+
+    for index in range(200):
+        cfg = SynthConfig(count=1, seed=4242, size=size, families=(family,), clutter=False)
+        if make_scene(scene_seed(cfg.seed, index), size, cfg.families, clutter=False).style == style:
+            write_scene(cfg, index, tmp_path)
+            return tmp_path / f"scene_{index:06d}"
+    raise AssertionError(f"no {style} scene in 200 seeds")

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ROOT
 from PIL import Image
 
 from autosweep_cad.cli import main
 from autosweep_cad.errors import BadInputError
-from recognition.masks import MAX_PIXELS, MaskError, _read_png_mask, load_photo
+from recognition.masks import MAX_PIXELS, MaskError, load_photo, read_png_mask
+from tests.helpers import ROOT
 
 MUG = ROOT / "samples" / "mug.json"
 RGB = (np.random.default_rng(0).random((40, 50, 3)) * 255).astype(np.uint8)
@@ -32,7 +32,12 @@ def _png_chunk(kind: bytes, body: bytes) -> bytes:
 def png_claiming(path: Path, width: int, height: int) -> Path:
     """A tiny PNG whose header claims width x height gray pixels (a decompression bomb)."""
     header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", header) + _png_chunk(b"IDAT", zlib.compress(b"\0" * 64)) + _png_chunk(b"IEND", b""))
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + _png_chunk(b"IHDR", header)
+        + _png_chunk(b"IDAT", zlib.compress(b"\0" * 64))
+        + _png_chunk(b"IEND", b"")
+    )
     return path
 
 
@@ -40,7 +45,17 @@ def tiff_rgb16(path: Path, arr: np.ndarray) -> Path:
     """An uncompressed 48-bit RGB TIFF (Pillow does not write these)."""
     h, w, _ = arr.shape
     data = arr.astype("<u2").tobytes()
-    entries = [(256, 3, 1, w), (257, 3, 1, h), (258, 3, 3, None), (259, 3, 1, 1), (262, 3, 1, 2), (273, 4, 1, None), (277, 3, 1, 3), (278, 3, 1, h), (279, 4, 1, len(data))]
+    entries = [
+        (256, 3, 1, w),
+        (257, 3, 1, h),
+        (258, 3, 3, None),
+        (259, 3, 1, 1),
+        (262, 3, 1, 2),
+        (273, 4, 1, None),
+        (277, 3, 1, 3),
+        (278, 3, 1, h),
+        (279, 4, 1, len(data)),
+    ]
     bps_at = 8 + 2 + 12 * len(entries) + 4
     out = b"II*\0" + struct.pack("<I", 8) + struct.pack("<H", len(entries))
     for tag, kind, count, value in entries:
@@ -73,7 +88,9 @@ def test_photo_modes_are_converted(tmp_path):
     gray16 = np.arange(40 * 50, dtype=np.uint16).reshape(40, 50) * 30  # 0..59970
     Image.fromarray(gray16).save(tmp_path / "g16.png")
     got = load_photo(tmp_path / "g16.png")
-    assert np.array_equal(got[..., 0], np.rint(gray16 / 257).astype(np.uint8)), "16-bit scaled over its full range, not stretched"
+    assert np.array_equal(got[..., 0], np.rint(gray16 / 257).astype(np.uint8)), (
+        "16-bit scaled over its full range, not stretched"
+    )
     assert np.array_equal(load_photo(tiff_rgb16(tmp_path / "rgb16.tif", RGB.astype(np.uint16) * 257)), RGB)
     Image.fromarray(RGB).quantize(64).save(tmp_path / "pal.png")
     assert np.array_equal(load_photo(tmp_path / "pal.png"), np.asarray(Image.open(tmp_path / "pal.png").convert("RGB")))
@@ -96,7 +113,10 @@ def test_exif_orientation_is_applied(tmp_path):
     assert load_photo(tmp_path / "o.jpg").shape == (50, 40, 3)
 
 
-@pytest.mark.parametrize(("width", "height", "expected"), [(8000, 6000, "8000x6000 is over the 40 MP limit"), (20000, 20000, "decompression bomb")])
+@pytest.mark.parametrize(
+    ("width", "height", "expected"),
+    [(8000, 6000, "8000x6000 is over the 40 MP limit"), (20000, 20000, "decompression bomb")],
+)
 def test_decompression_bombs_refused_before_decoding(width, height, expected, tmp_path):
     path = png_claiming(tmp_path / "bomb.png", width, height)
     assert path.stat().st_size < 200
@@ -105,7 +125,7 @@ def test_decompression_bombs_refused_before_decoding(width, height, expected, tm
         with pytest.raises(BadInputError, match=expected):
             load_photo(path)
         with pytest.raises(MaskError, match=expected):
-            _read_png_mask(path)
+            read_png_mask(path)
     assert width * height > MAX_PIXELS
 
 
@@ -115,7 +135,11 @@ def test_decompression_bombs_refused_before_decoding(width, height, expected, tm
         ("empty.jpg", b"", "not a readable image (JPEG, PNG, WebP, TIFF or BMP)"),
         ("text.png", b"hello", "not a readable image"),
         ("anim.gif", None, "not a readable image"),  # GIF is not one of the formats
-        ("doc.eps", b"%!PS-Adobe-3.0 EPSF-3.0\n%%BoundingBox: 0 0 10 10\n", "not a readable image"),  # never handed to Ghostscript
+        (
+            "doc.eps",
+            b"%!PS-Adobe-3.0 EPSF-3.0\n%%BoundingBox: 0 0 10 10\n",
+            "not a readable image",
+        ),  # never handed to Ghostscript
         ("tiny.png", "tiny", "is too small"),
         ("cut.png", "cut", "damaged or truncated image"),
     ],
@@ -160,12 +184,28 @@ def _scene(tmp_path: Path) -> tuple[Path, Path]:
 CASES = {
     "build: missing file": (["build", "{t}/nope.json", "-o", "{t}/o"], 2, "nope.json: no such file"),
     "build: a folder": (["build", "{t}", "-o", "{t}/o"], 2, "is a directory, not a part graph file"),
-    "build: output inside a file": (["build", MUG, "-o", "{t}/photo.png/o"], 2, "is a file, so no folder can be made here"),
-    "build: output where no folder can be made": (["build", MUG, "-o", "/proc/autosweep-out"], 2, "cannot write into /proc"),
+    "build: output inside a file": (
+        ["build", MUG, "-o", "{t}/photo.png/o"],
+        2,
+        "is a file, so no folder can be made here",
+    ),
+    "build: output where no folder can be made": (
+        ["build", MUG, "-o", "/proc/autosweep-out"],
+        2,
+        "cannot write into /proc",
+    ),
     "run: missing photo": (["run", "{t}/nope.jpg", "--masks", "{t}/masks", "-o", "{t}/o"], 2, "no such file"),
     "run: no masks": (["run", "{t}/photo.png", "--masks", "{t}/nope", "-o", "{t}/o"], 2, "no such folder of masks"),
-    "run: nothing found": (["run", "{t}/photo.png", "--masks", "{t}/masks", "-o", "{t}/o", "--fov", "40"], 3, "no part could be modeled"),
-    "run: bad size": (["run", "{t}/photo.png", "--masks", "{t}/masks", "-o", "{t}/o", "--size", "-1"], 2, "--size: must be a positive length"),
+    "run: nothing found": (
+        ["run", "{t}/photo.png", "--masks", "{t}/masks", "-o", "{t}/o", "--fov", "40"],
+        3,
+        "no part could be modeled",
+    ),
+    "run: bad size": (
+        ["run", "{t}/photo.png", "--masks", "{t}/masks", "-o", "{t}/o", "--size", "-1"],
+        2,
+        "--size: must be a positive length",
+    ),
     "synth: bad count": (["synth", "0", "-o", "{t}/o"], 2, "N: must be at least 1"),
     "synth: bad size": (["synth", "2", "-o", "{t}/o", "--size", "3"], 2, "--size: must be within"),
     "eval: missing set": (["eval", "{t}/nope", "-o", "{t}/o"], 2, "no such folder"),
@@ -186,7 +226,11 @@ def test_every_command_follows_the_exit_code_table(case, tmp_path, capsys):
 
 def test_debug_shows_the_traceback(tmp_path, capsys):
     code, _, err = _cli(["build", tmp_path / "nope.json", "-o", tmp_path / "o", "--debug"], capsys)
-    assert code == 2 and "Traceback (most recent call last)" in err and err.strip().splitlines()[-1].endswith("nope.json: no such file")
+    assert (
+        code == 2
+        and "Traceback (most recent call last)" in err
+        and err.strip().splitlines()[-1].endswith("nope.json: no such file")
+    )
 
 
 def test_messages_stay_on_one_line_whatever_the_file_name(tmp_path, capsys):

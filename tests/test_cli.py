@@ -8,11 +8,11 @@ import subprocess
 import sys
 
 import pytest
-from helpers import ROOT, arc_points, cylinder
 
 from autosweep_cad import __version__
 from autosweep_cad.cli import main
 from autosweep_cad.graph import CurveKind
+from tests.helpers import ROOT, arc_points, cylinder
 
 MUG = ROOT / "samples" / "mug.json"
 
@@ -39,7 +39,14 @@ def test_build_writes_every_file(tmp_path, capsys):
     code, out, err = run(["build", MUG, "-o", tmp_path / "mug"], capsys)
     assert code == 0, err
     assert sorted(p.name for p in (tmp_path / "mug").iterdir()) == [
-        "model.3mf", "model.glb", "model.step", "model.stl", "model_build123d.py", "model_cadquery.py", "parts.json"]
+        "model.3mf",
+        "model.glb",
+        "model.step",
+        "model.stl",
+        "model_build123d.py",
+        "model_cadquery.py",
+        "parts.json",
+    ]
     assert "built 2 part(s)" in out
     assert [p.name for p in tmp_path.iterdir()] == ["mug"], "no staging folder left behind"
 
@@ -72,19 +79,35 @@ def _set(doc, path, value):
 
 BAD = {
     "malformed": ('{"schema": "autosweep.partgraph/1", "parts": [', "not valid JSON (line 1"),
-    "missing_field": (_set(_doc(), ["parts", 0], {k: v for k, v in _doc()["parts"][0].items() if k != "scales"}), "body_0: missing field 'scales'"),
+    "missing_field": (
+        _set(_doc(), ["parts", 0], {k: v for k, v in _doc()["parts"][0].items() if k != "scales"}),
+        "body_0: missing field 'scales'",
+    ),
     "unknown_kind": (_set(_doc(), ["parts", 0, "kind"], "torus"), "body_0.kind: must be one of cylinder, cuboid"),
-    "nan": (json.dumps(_set(_doc(), ["parts", 0, "profile", "radius"], 1.5)).replace("1.5", "NaN"), "body_0.profile.radius: must be a finite number"),
-    "inf": (json.dumps(_set(_doc(), ["parts", 1, "scales", 0], 1.5)).replace("1.5", "1e999"), "handle_0.scales[0]: must be a finite number"),
+    "nan": (
+        json.dumps(_set(_doc(), ["parts", 0, "profile", "radius"], 1.5)).replace("1.5", "NaN"),
+        "body_0.profile.radius: must be a finite number",
+    ),
+    "inf": (
+        json.dumps(_set(_doc(), ["parts", 1, "scales", 0], 1.5)).replace("1.5", "1e999"),
+        "handle_0.scales[0]: must be a finite number",
+    ),
     "zero_radius": (_set(_doc(), ["parts", 0, "profile", "radius"], 0), "body_0.profile.radius: must be > 0 (got 0)"),
     "negative_scale": (_set(_doc(), ["parts", 1, "scales", 1], -1), "handle_0.scales[1]: must be > 0 (got -1)"),
-    "one_point": (_set(_doc(), ["parts", 0, "trajectory", "points"], [[0, 0, 0]]), "body_0.trajectory.points: needs at least 2 items (got 1)"),
+    "one_point": (
+        _set(_doc(), ["parts", 0, "trajectory", "points"], [[0, 0, 0]]),
+        "body_0.trajectory.points: needs at least 2 items (got 1)",
+    ),
     "duplicate_name": (_set(_doc(), ["parts", 1, "name"], "body_0"), "body_0.name: duplicate part name"),
     "dotdot_name": (_set(_doc(), ["parts", 1, "name"], "../x"), 'parts[1].name: not a safe name (got "../x")'),
     "empty_name": (_set(_doc(), ["parts", 1, "name"], ""), "parts[1].name: not a safe name"),
     "space_name": (_set(_doc(), ["parts", 1, "name"], "my handle"), "parts[1].name: not a safe name"),
     "self_intersecting": (
-        _set(_doc(), ["parts", 1], cylinder("handle_0", radius=15, points=arc_points(10, 90), curve=CurveKind.SPLINE).to_dict()),
+        _set(
+            _doc(),
+            ["parts", 1],
+            cylinder("handle_0", radius=15, points=arc_points(10, 90), curve=CurveKind.SPLINE).to_dict(),
+        ),
         "handle_0.trajectory: bends to a radius",
     ),
     "wrong_schema": (_set(_doc(), ["schema"], "autosweep.partgraph/9"), "schema: must be one of autosweep.partgraph/1"),
@@ -127,7 +150,7 @@ def test_failed_run_never_replaces_a_good_output(tmp_path, capsys, monkeypatch):
     (out / "notes.txt").write_text("mine")
 
     # A kernel failure halfway through the export (after STEP and STL were staged).
-    import autosweep_cad.export as export
+    import autosweep_cad.files.export as export
 
     def broken(*args, **kwargs):
         raise export.ExportError("model.3mf", "disk on fire")
@@ -152,7 +175,7 @@ def test_rebuild_replaces_files_in_place(tmp_path, capsys):
 
 
 def test_kernel_failure_names_the_part_and_exits_1(tmp_path, capsys, monkeypatch):
-    import autosweep_cad.build as build
+    import autosweep_cad.solids.build as build
 
     def refuse(part):
         raise build.SweepError(part.name, "OpenCascade could not sweep the profile along the trajectory")
@@ -166,10 +189,20 @@ def test_kernel_failure_names_the_part_and_exits_1(tmp_path, capsys, monkeypatch
 def test_real_process_bad_input_has_no_traceback(tmp_path):
     src = tmp_path / "g.json"
     src.write_text(json.dumps(_set(_doc(), ["parts", 0, "profile", "radius"], -2)))
-    res = subprocess.run([sys.executable, "-m", "autosweep_cad", "build", str(src), "-o", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "autosweep_cad", "build", str(src), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 2
     assert res.stderr == "error: body_0.profile.radius: must be > 0 (got -2)\n"
-    res = subprocess.run([sys.executable, "-m", "autosweep_cad", "--debug", "build", str(src), "-o", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "autosweep_cad", "--debug", "build", str(src), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 2 and "Traceback" in res.stderr
 
 
@@ -185,5 +218,13 @@ def test_library_api_matches_cli(tmp_path):
     model = build_model(load_graph(MUG))
     paths = write_outputs(model, tmp_path / "api")
     assert all(p.is_file() for p in paths)
-    assert [p.name for p in paths] == ["model.step", "model.stl", "model.3mf", "model.glb", "parts.json", "model_build123d.py", "model_cadquery.py"]
+    assert [p.name for p in paths] == [
+        "model.step",
+        "model.stl",
+        "model.3mf",
+        "model.glb",
+        "parts.json",
+        "model_build123d.py",
+        "model_cadquery.py",
+    ]
     assert math.isclose(model.parts[0].solid.volume, math.pi * 40**2 * 95, rel_tol=1e-6)

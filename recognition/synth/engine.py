@@ -21,14 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
+from autosweep_cad.graph.camera import world_to_camera
 from autosweep_cad.staging import write_text_atomic
+from recognition.masks import MaskClass
+from recognition.synth.families import FAMILIES
+from recognition.synth.scene import PART
 
-from ..masks import MaskClass
-from ..render import world_to_camera
-from .families import FAMILIES
-from .scene import PART
-
-__all__ = ["SynthConfig", "generate", "write_scene", "scene_seed", "scene_masks", "SCENE_FORMAT"]
+__all__ = ["SCENE_FORMAT", "SynthConfig", "generate", "scene_masks", "scene_seed", "write_scene"]
 
 SCENE_FORMAT = "autosweep.synthscene/1"
 
@@ -79,7 +78,7 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
     """Render scene ``index`` into ``out/scene_NNNNNN/`` (atomically); returns its summary."""
     from PIL import Image
 
-    from .scene import instance_masks, make_scene, render_scene
+    from recognition.synth.scene import instance_masks, make_scene, render_scene
 
     final = out / scene_name(index)
     if (final / "scene.json").is_file():
@@ -98,7 +97,9 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
         for inst in instances:
             entry = {k: inst[k] for k in ("class", "part", "cap", "pixels")}
             if "file" in inst:
-                Image.fromarray(np.where(inst["mask"], 255, 0).astype(np.uint8)).save(stage / "masks" / inst["file"], compress_level=1)
+                Image.fromarray(np.where(inst["mask"], 255, 0).astype(np.uint8)).save(
+                    stage / "masks" / inst["file"], compress_level=1
+                )
                 entry["file"] = f"masks/{inst['file']}"
             else:
                 entry["file"] = None  # hidden or too small to count as an instance
@@ -206,7 +207,9 @@ def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict
         before = {**_set_config(SynthConfig(count=1)), **json.loads((out / "index.json").read_text()).get("config", {})}
         before.pop("count")
         if before != {k: v for k, v in made.items() if k != "count"}:
-            raise BadInputError(str(out), "holds scenes made with other settings (see its index.json); give another folder")
+            raise BadInputError(
+                str(out), "holds scenes made with other settings (see its index.json); give another folder"
+            )
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.glob(".scene_*"):  # staging folders of an interrupted run
         shutil.rmtree(stale, ignore_errors=True)

@@ -31,7 +31,7 @@ from autosweep_cad.graph import (
     TrajectoryPlane,
 )
 
-__all__ = ["Family", "FAMILIES", "GROUPS", "draw_object"]
+__all__ = ["FAMILIES", "GROUPS", "Family", "draw_object"]
 
 Rng = np.random.Generator
 
@@ -79,11 +79,20 @@ def _taper(rng: Rng, frames: int, end: float) -> tuple[float, ...]:
 
 
 def _cyl(name, r, d_or_plane, pts, scales, curve=CurveKind.LINE, parent=None) -> Part:
-    return Part(name, PartKind.CYLINDER, Circle(float(r)), Trajectory(curve, d_or_plane, pts), tuple(scales), parent=parent)
+    return Part(
+        name, PartKind.CYLINDER, Circle(float(r)), Trajectory(curve, d_or_plane, pts), tuple(scales), parent=parent
+    )
 
 
 def _box(name, w, h, plane, pts, scales, curve=CurveKind.LINE, angle=0.0, parent=None) -> Part:
-    return Part(name, PartKind.CUBOID, Rectangle(float(w), float(h), float(angle)), Trajectory(curve, plane, pts), tuple(scales), parent=parent)
+    return Part(
+        name,
+        PartKind.CUBOID,
+        Rectangle(float(w), float(h), float(angle)),
+        Trajectory(curve, plane, pts),
+        tuple(scales),
+        parent=parent,
+    )
 
 
 def _upright(name, rng, r, h, scales, z0=0.0, origin=(0.0, 0.0), parent=None) -> Part:
@@ -100,13 +109,19 @@ def bottle(rng: Rng) -> list[Part]:
     neck = rng.uniform(0.25, 0.5)
     s = np.linspace(0, 1, n)
     shoulder = rng.uniform(0.55, 0.8)
-    law = np.where(s < shoulder, 1.0, neck + (1 - neck) * 0.5 * (1 + np.cos(np.pi * np.clip((s - shoulder) / (0.95 - shoulder), 0, 1))))
+    law = np.where(
+        s < shoulder,
+        1.0,
+        neck + (1 - neck) * 0.5 * (1 + np.cos(np.pi * np.clip((s - shoulder) / (0.95 - shoulder), 0, 1))),
+    )
     return [_upright("body_0", rng, r, h, law)]
 
 
 def vase(rng: Rng) -> list[Part]:
     r, h = rng.uniform(25, 90), rng.uniform(80, 400)
-    return [_upright("body_0", rng, r, h, _smooth_law(rng, int(rng.integers(20, 50)), 0.45, 1.0, int(rng.integers(1, 4))))]
+    return [
+        _upright("body_0", rng, r, h, _smooth_law(rng, int(rng.integers(20, 50)), 0.45, 1.0, int(rng.integers(1, 4))))
+    ]
 
 
 def cup(rng: Rng) -> list[Part]:
@@ -135,7 +150,16 @@ def horn(rng: Rng) -> list[Part]:
     bend = rng.uniform(0.4, 1.3) * h
     d, plane = _frame(rng.uniform(0, 2 * math.pi))
     ab = [(0, 0), (0.05 * bend, 0.45 * h), (0.35 * bend, 0.85 * h), (bend, h)]
-    return [_cyl("body_0", r, plane, _pts(d, ab), _taper(rng, int(rng.integers(10, 40)), rng.uniform(0.15, 0.5)), CurveKind.SPLINE)]
+    return [
+        _cyl(
+            "body_0",
+            r,
+            plane,
+            _pts(d, ab),
+            _taper(rng, int(rng.integers(10, 40)), rng.uniform(0.15, 0.5)),
+            CurveKind.SPLINE,
+        )
+    ]
 
 
 def bent_pipe(rng: Rng) -> list[Part]:
@@ -157,7 +181,9 @@ def spout(rng: Rng) -> list[Part]:
     d, plane = _frame(rng.uniform(0, 2 * math.pi))
     ab = [(0, 0), (0, 0.55 * h), (0.15 * reach, 0.9 * h), (0.55 * reach, h), (reach, 0.8 * h)]
     base = _upright("base_0", rng, r * rng.uniform(1.6, 2.4), r * rng.uniform(0.8, 1.6), _taper(rng, 2, 0.85))
-    tube = _cyl("spout_0", r, plane, _pts(d, ab), _taper(rng, 16, rng.uniform(0.5, 0.9)), CurveKind.SPLINE, parent="base_0")
+    tube = _cyl(
+        "spout_0", r, plane, _pts(d, ab), _taper(rng, 16, rng.uniform(0.5, 0.9)), CurveKind.SPLINE, parent="base_0"
+    )
     return [base, tube]
 
 
@@ -166,7 +192,9 @@ def spout(rng: Rng) -> list[Part]:
 
 def _upright_box(name, rng, w, h, length, z0=0.0, origin=(0.0, 0.0), scales=(1.0, 1.0), parent=None) -> Part:
     d, plane = _frame(rng.uniform(0, 2 * math.pi))
-    return _box(name, w, h, _shift_plane(plane, origin), _pts(d, [(0, z0), (0, z0 + length)], origin), scales, parent=parent)
+    return _box(
+        name, w, h, _shift_plane(plane, origin), _pts(d, [(0, z0), (0, z0 + length)], origin), scales, parent=parent
+    )
 
 
 def box(rng: Rng) -> list[Part]:
@@ -187,7 +215,16 @@ def fridge(rng: Rng) -> list[Part]:
 
 def tapered_block(rng: Rng) -> list[Part]:
     s = rng.uniform(30, 200)
-    return [_upright_box("box_0", rng, s, s * rng.uniform(0.5, 1.5), s * rng.uniform(0.5, 3), scales=_taper(rng, 2, rng.uniform(0.4, 0.9)))]
+    return [
+        _upright_box(
+            "box_0",
+            rng,
+            s,
+            s * rng.uniform(0.5, 1.5),
+            s * rng.uniform(0.5, 3),
+            scales=_taper(rng, 2, rng.uniform(0.4, 0.9)),
+        )
+    ]
 
 
 def bent_bar(rng: Rng) -> list[Part]:
@@ -212,7 +249,13 @@ def mug(rng: Rng) -> list[Part]:
     top, bot = h * rng.uniform(0.7, 0.85), h * rng.uniform(0.15, 0.3)
     out = rng.uniform(0.35, 0.7) * (top - bot)
     inset = r * 0.85
-    ab = [(inset, top), (r + 0.6 * out, top + 0.05 * h), (r + out, 0.5 * (top + bot)), (r + 0.6 * out, bot - 0.03 * h), (inset, bot)]
+    ab = [
+        (inset, top),
+        (r + 0.6 * out, top + 0.05 * h),
+        (r + out, 0.5 * (top + bot)),
+        (r + 0.6 * out, bot - 0.03 * h),
+        (inset, bot),
+    ]
     handle = _cyl("handle_0", rh, plane, _pts(d, ab), (1.0, 1.0), CurveKind.SPLINE, parent="body_0")
     return [body, handle]
 
@@ -240,7 +283,9 @@ def stacked(rng: Rng) -> list[Part]:
         h = size * rng.uniform(0.3, 1.2)
         parent = parts[-1].name if parts else None
         if rng.random() < 0.6:
-            parts.append(_upright(f"body_{i}", rng, size / 2, h, _taper(rng, 2, rng.uniform(0.7, 1.1)), z0=z, parent=parent))
+            parts.append(
+                _upright(f"body_{i}", rng, size / 2, h, _taper(rng, 2, rng.uniform(0.7, 1.1)), z0=z, parent=parent)
+            )
         else:
             parts.append(_upright_box(f"box_{i}", rng, size, size * rng.uniform(0.6, 1.0), h, z0=z, parent=parent))
         z += h
@@ -263,7 +308,17 @@ def table(rng: Rng) -> list[Part]:
         at = 0.42 * w * sa * d + 0.42 * depth * sb * e
         origin = (float(at[0]), float(at[1]))
         if round_legs:
-            parts.append(_upright(f"leg_{i}", rng, lr, leg_h + 1.0, _taper(rng, 2, rng.uniform(0.7, 1.0)), origin=origin, parent="top_0"))
+            parts.append(
+                _upright(
+                    f"leg_{i}",
+                    rng,
+                    lr,
+                    leg_h + 1.0,
+                    _taper(rng, 2, rng.uniform(0.7, 1.0)),
+                    origin=origin,
+                    parent="top_0",
+                )
+            )
         else:
             parts.append(_upright_box(f"leg_{i}", rng, 2 * lr, 2 * lr, leg_h + 1.0, origin=origin, parent="top_0"))
     return parts
@@ -277,11 +332,33 @@ def teapot(rng: Rng) -> list[Part]:
     body = _cyl("body_0", r, plane, _pts(d, [(0, 0), (0, h)]), _smooth_law(rng, 24, 0.6, 1.0, 2))
     rs = r * rng.uniform(0.13, 0.2)
     spout_ab = [(0.5 * r, 0.3 * h), (1.1 * r, 0.45 * h), (1.45 * r, 0.75 * h), (1.75 * r, 0.98 * h)]
-    spout_ = _cyl("spout_0", rs, plane, _pts(d, spout_ab), _taper(rng, 8, rng.uniform(0.5, 0.8)), CurveKind.SPLINE, parent="body_0")
+    spout_ = _cyl(
+        "spout_0",
+        rs,
+        plane,
+        _pts(d, spout_ab),
+        _taper(rng, 8, rng.uniform(0.5, 0.8)),
+        CurveKind.SPLINE,
+        parent="body_0",
+    )
     rh = r * rng.uniform(0.06, 0.1)
-    handle_ab = [(-0.7 * r, 0.8 * h), (-1.35 * r, 0.85 * h), (-1.5 * r, 0.5 * h), (-1.3 * r, 0.25 * h), (-0.7 * r, 0.2 * h)]
+    handle_ab = [
+        (-0.7 * r, 0.8 * h),
+        (-1.35 * r, 0.85 * h),
+        (-1.5 * r, 0.5 * h),
+        (-1.3 * r, 0.25 * h),
+        (-0.7 * r, 0.2 * h),
+    ]
     handle = _cyl("handle_0", rh, plane, _pts(d, handle_ab), (1.0, 1.0), CurveKind.SPLINE, parent="body_0")
-    knob = _upright("knob_0", rng, r * rng.uniform(0.12, 0.25), r * rng.uniform(0.1, 0.25), _taper(rng, 2, 0.6), z0=h - 1.0, parent="body_0")
+    knob = _upright(
+        "knob_0",
+        rng,
+        r * rng.uniform(0.12, 0.25),
+        r * rng.uniform(0.1, 0.25),
+        _taper(rng, 2, 0.6),
+        z0=h - 1.0,
+        parent="body_0",
+    )
     return [body, spout_, handle, knob]
 
 
@@ -313,7 +390,7 @@ GROUPS = sorted({f.group for f in FAMILIES.values()})
 
 def draw_object(rng: Rng, family: str, *, tries: int = 20) -> PartGraph:
     """Draw one valid object of ``family`` (validated and sweep-checked)."""
-    from autosweep_cad.build import check_sweep
+    from autosweep_cad.graph.axis import check_sweep
 
     fam = FAMILIES[family]
     last: Exception | None = None

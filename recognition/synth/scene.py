@@ -20,14 +20,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from autosweep_cad.graph import Camera, PartGraph, PartKind
-from autosweep_cad.mesh import Region, mesh_part
+from autosweep_cad.graph.camera import Intrinsics, world_to_camera
+from autosweep_cad.graph.tube import Region, mesh_part
+from recognition.raster import Raster, rasterize
+from recognition.synth.families import FAMILIES, draw_object
+from recognition.synth.shading import Light, linear_to_srgb, pixel_normals, shade
+from recognition.synth.textures import PartTexture, background, draw_part_texture, random_color, value_noise
 
-from ..render import Intrinsics, Raster, rasterize, world_to_camera
-from ..shading import Light, linear_to_srgb, pixel_normals, shade
-from .families import FAMILIES, draw_object
-from .textures import PartTexture, background, draw_part_texture, random_color, value_noise
-
-__all__ = ["Surface", "Scene", "SceneRender", "make_scene", "render_scene", "instance_masks", "SUPERSAMPLE"]
+__all__ = ["SUPERSAMPLE", "Scene", "SceneRender", "Surface", "instance_masks", "make_scene", "render_scene"]
 
 #: Antialiasing: the photo may be rendered at this factor and averaged down. 1 by
 #: default: at 2 every per-pixel stage costs 4x, and blur + JPEG randomization already
@@ -126,10 +126,12 @@ def _quad(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return corners, np.array([[0, 1, 2], [0, 2, 3]])
 
 
-def _beside(rng: np.random.Generator, names: tuple[str, ...], family: str, centre: np.ndarray, radius: float, azimuth: float) -> PartGraph:
+def _beside(
+    rng: np.random.Generator, names: tuple[str, ...], family: str, centre: np.ndarray, radius: float, azimuth: float
+) -> PartGraph:
     """A second object on the table, turned at random, its bounding sphere clear of the
     first's, to one side of it, from abreast to half behind, as the camera (at ``azimuth``) sees it."""
-    from autosweep_cad.edit import place
+    from autosweep_cad.graph.transform import placed
 
     other = family if rng.random() < 0.5 else str(rng.choice(names))
     graph = draw_object(rng, other)
@@ -143,48 +145,50 @@ def _beside(rng: np.random.Generator, names: tuple[str, ...], family: str, centr
     dd = (radius + reach) * rng.uniform(1.02, 1.4)
     at = np.array([centre[0] + dd * math.cos(ang), centre[1] + dd * math.sin(ang), 0.0])
     offset = at - rot @ np.array([mid[0], mid[1], 0.0])
-    return place(graph, rot, offset, prefix="other_")
+    return placed(graph, rot, offset, prefix="other_")
 
 
-def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = None, *, clutter: bool = True, busy: bool = False) -> Scene:
-    """Draw one scene; everything random comes from ``seed``.
+@dataclass
+class _SceneMesh:
+    """The scene's triangles, group by group as they are added: vertices, faces (indices
+    into the concatenated vertices), owning surface per face, regions and coordinates."""
 
-    ``clutter=False`` leaves out the distractor objects (clean sets, figures, checks).
-    ``busy=True`` frames scenes as real photos often are (see :data:`BUSY_CLOSE_UP`); its
-    choices come from a second stream, so a scene without it is the same as before.
-    """
-    rng = np.random.default_rng(seed)
-    extra = np.random.default_rng([seed, 1])
-    names = tuple(families) if families else tuple(FAMILIES)
-    family = str(rng.choice(names))
-    graph = draw_object(rng, family)
-    style = "sketch" if rng.random() < SKETCH_PROBABILITY else "photo"
+    verts: list = field(default_factory=list)
+    faces: list = field(default_factory=list)
+    owner: list = field(default_factory=list)
+    region: list = field(default_factory=list)
+    coords: list = field(default_factory=list)
+    surfaces: list = field(default_factory=list)
+    offset: int = 0
 
-    verts, faces, owner, region, coords, surfaces = [], [], [], [], [], []
-    offset = 0
+    def add(self, v, f, surface, reg=None, crd=None):
+        """Append one group of triangles made of ``surface``."""
+        self.verts.append(v)
+        self.faces.append(f + self.offset)
+        self.owner.append(np.full(len(f), len(self.surfaces)))
+        self.region.append(np.full(len(f), -1, dtype=np.int8) if reg is None else reg.astype(np.int8))
+        self.coords.append(np.zeros((len(v), 3)) if crd is None else crd)
+        self.surfaces.append(surface)
+        self.offset += len(v)
 
-    def add(v, f, surface, reg=None, crd=None):
-        nonlocal offset
-        verts.append(v)
-        faces.append(f + offset)
-        owner.append(np.full(len(f), len(surfaces)))
-        region.append(np.full(len(f), -1, dtype=np.int8) if reg is None else reg.astype(np.int8))
-        coords.append(np.zeros((len(v), 3)) if crd is None else crd)
-        surfaces.append(surface)
-        offset += len(v)
 
+def _add_parts(rng: np.random.Generator, graph: PartGraph, mesh: _SceneMesh) -> None:
+    """The object's parts, each with a texture and finish (often one for all)."""
     shared = rng.random() < 0.6  # composites often share one material
     tex0, fin0 = draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng)
     for i, part in enumerate(graph.parts):
         m = mesh_part(part)
-        tex, fin = (tex0, fin0) if (shared or i == 0) else (draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng))
-        add(m.vertices, m.faces, Surface(PART, i, tex, *fin), m.regions, m.coords)
-    obj = np.concatenate(verts)
-    lo, hi = obj.min(axis=0), obj.max(axis=0)
-    centre = 0.5 * (lo + hi)
-    radius = float(np.linalg.norm(hi - lo) / 2)
+        tex, fin = (
+            (tex0, fin0) if (shared or i == 0) else (draw_part_texture(rng, int(rng.integers(1 << 30))), _finish(rng))
+        )
+        mesh.add(m.vertices, m.faces, Surface(PART, i, tex, *fin), m.regions, m.coords)
 
-    # Camera: the bounding sphere fills a random share of the field of view.
+
+def _draw_camera(
+    rng: np.random.Generator, extra: np.random.Generator, busy: bool, centre: np.ndarray, radius: float, size: int
+) -> tuple[Camera, float, dict]:
+    """The camera (its azimuth in radians, and the view's drawn parameters): the bounding
+    sphere fills a random share of the field of view; ``busy`` may frame a close-up."""
     vfov = float(rng.uniform(25, 70))
     elevation = float(rng.uniform(8, 60))
     azimuth = float(rng.uniform(0, 360))
@@ -197,45 +201,97 @@ def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = No
         target = target + extra.uniform(-0.35, 0.35, 3) * radius
     e, a = math.radians(elevation), math.radians(azimuth)
     eye = target + dist * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-    camera = Camera.look_at(tuple(float(x) for x in eye), tuple(float(x) for x in target), width=size, height=size, vfov_deg=vfov)
-    graph = replace(graph, camera=camera)
-    if busy and extra.random() < BUSY_SECOND:
-        # A second object beside or behind the first (never between it and the camera),
-        # annotated like the first: real photos hold several objects, often alike.
-        second = _beside(extra, names, family, centre, radius, a)
-        for i, part in enumerate(second.parts):
-            m = mesh_part(part)
-            add(m.vertices, m.faces, Surface(PART, len(graph.parts) + i, draw_part_texture(extra, int(extra.integers(1 << 30))), *_finish(extra)), m.regions, m.coords)
-        graph = replace(graph, parts=graph.parts + second.parts)
-    graph = replace(graph, parts=tuple(replace(p, color=_hex(surfaces[i].texture.base)) for i, p in enumerate(graph.parts)))
+    camera = Camera.look_at(
+        (float(eye[0]), float(eye[1]), float(eye[2])),
+        (float(target[0]), float(target[1]), float(target[2])),
+        width=size,
+        height=size,
+        vfov_deg=vfov,
+    )
+    return camera, a, {"vfov_deg": vfov, "elevation_deg": elevation, "azimuth_deg": azimuth, "fill": fill}
 
-    if style == "photo":
-        # Table: a large quad under the object.
-        big = 40 * radius
-        # Frequencies per 200 mm tile: coarse enough not to alias at 256 px.
-        plane_tex = PartTexture(str(rng.choice(["uniform", "noise", "noise", "checker"])), random_color(rng), random_color(rng), float(rng.uniform(0.5, 3)), int(rng.integers(1 << 30)))
-        c = np.array([[-big, -big, 0], [big, -big, 0], [big, big, 0], [-big, big, 0]], dtype=float) + [centre[0], centre[1], 0]
-        add(*_quad(c), Surface(PLANE, -1, plane_tex, float(rng.uniform(0, 0.3)), float(rng.uniform(5, 60)), 0.0))
-        if rng.random() < 0.5:  # a wall behind the object
-            back = -np.array([math.cos(a), math.sin(a), 0.0])
-            side = np.array([-back[1], back[0], 0.0])
-            at = centre + back * radius * rng.uniform(1.5, 5.0)
-            at[2] = 0
-            wc = np.array([at - side * big, at + side * big, at + side * big + [0, 0, big], at - side * big + [0, 0, big]])
-            wall_tex = PartTexture(str(rng.choice(["uniform", "noise", "bands"])), random_color(rng), random_color(rng), float(rng.uniform(1, 6)), int(rng.integers(1 << 30)))
-            add(*_quad(wc), Surface(WALL, -1, wall_tex, 0.05, 10.0, 0.0))
-        for k in range(int(rng.integers(0, 5)) if clutter else 0):
-            rd = radius * rng.uniform(0.12, 0.5)
-            if k == 0 and rng.random() < 0.35:  # in front of the object, partly hiding it
-                ang = a + math.radians(rng.uniform(-25, 25))
-                dd = radius + rd * rng.uniform(1.0, 1.6)
-            else:
-                ang = rng.uniform(0, 2 * math.pi)
-                dd = radius + rd * rng.uniform(1.1, 3.0)
-            pos = np.array([centre[0] + dd * math.cos(ang), centre[1] + dd * math.sin(ang), rd * 0.8])
-            bv, bf = _blob(rng, rd, pos)
-            add(bv, bf, Surface(DISTRACTOR, -1, draw_part_texture(rng, int(rng.integers(1 << 30))), *_finish(rng)))
 
+def _add_second(
+    extra: np.random.Generator,
+    names: tuple[str, ...],
+    family: str,
+    centre: np.ndarray,
+    radius: float,
+    azimuth: float,
+    graph: PartGraph,
+    mesh: _SceneMesh,
+) -> PartGraph:
+    """A second object beside or behind the first (never between it and the camera),
+    annotated like the first: real photos hold several objects, often alike."""
+    second = _beside(extra, names, family, centre, radius, azimuth)
+    for i, part in enumerate(second.parts):
+        m = mesh_part(part)
+        mesh.add(
+            m.vertices,
+            m.faces,
+            Surface(
+                PART, len(graph.parts) + i, draw_part_texture(extra, int(extra.integers(1 << 30))), *_finish(extra)
+            ),
+            m.regions,
+            m.coords,
+        )
+    return replace(graph, parts=graph.parts + second.parts)
+
+
+def _add_room(rng: np.random.Generator, mesh: _SceneMesh, centre: np.ndarray, radius: float, a: float) -> None:
+    """A table (a large quad under the object) and, half the time, a wall behind it as
+    the camera at azimuth ``a`` sees it."""
+    big = 40 * radius
+    # Frequencies per 200 mm tile: coarse enough not to alias at 256 px.
+    plane_tex = PartTexture(
+        str(rng.choice(["uniform", "noise", "noise", "checker"])),
+        random_color(rng),
+        random_color(rng),
+        float(rng.uniform(0.5, 3)),
+        int(rng.integers(1 << 30)),
+    )
+    c = np.array([[-big, -big, 0], [big, -big, 0], [big, big, 0], [-big, big, 0]], dtype=float) + [
+        centre[0],
+        centre[1],
+        0,
+    ]
+    mesh.add(*_quad(c), Surface(PLANE, -1, plane_tex, float(rng.uniform(0, 0.3)), float(rng.uniform(5, 60)), 0.0))
+    if rng.random() < 0.5:  # a wall behind the object
+        back = -np.array([math.cos(a), math.sin(a), 0.0])
+        side = np.array([-back[1], back[0], 0.0])
+        at = centre + back * radius * rng.uniform(1.5, 5.0)
+        at[2] = 0
+        wc = np.array([at - side * big, at + side * big, at + side * big + [0, 0, big], at - side * big + [0, 0, big]])
+        wall_tex = PartTexture(
+            str(rng.choice(["uniform", "noise", "bands"])),
+            random_color(rng),
+            random_color(rng),
+            float(rng.uniform(1, 6)),
+            int(rng.integers(1 << 30)),
+        )
+        mesh.add(*_quad(wc), Surface(WALL, -1, wall_tex, 0.05, 10.0, 0.0))
+
+
+def _add_distractors(
+    rng: np.random.Generator, mesh: _SceneMesh, centre: np.ndarray, radius: float, a: float, clutter: bool
+) -> None:
+    """Up to four blobs on the table that are not parts; the first may stand in front of
+    the object (towards the camera at azimuth ``a``), partly hiding it."""
+    for k in range(int(rng.integers(0, 5)) if clutter else 0):
+        rd = radius * rng.uniform(0.12, 0.5)
+        if k == 0 and rng.random() < 0.35:  # in front of the object, partly hiding it
+            ang = a + math.radians(rng.uniform(-25, 25))
+            dd = radius + rd * rng.uniform(1.0, 1.6)
+        else:
+            ang = rng.uniform(0, 2 * math.pi)
+            dd = radius + rd * rng.uniform(1.1, 3.0)
+        pos = np.array([centre[0] + dd * math.cos(ang), centre[1] + dd * math.sin(ang), rd * 0.8])
+        bv, bf = _blob(rng, rd, pos)
+        mesh.add(bv, bf, Surface(DISTRACTOR, -1, draw_part_texture(rng, int(rng.integers(1 << 30))), *_finish(rng)))
+
+
+def _draw_lights(rng: np.random.Generator) -> list[Light]:
+    """A tinted key light from above, then up to two dimmer fill lights."""
     key_az, key_el = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(25, 80))
     key = -np.array([math.cos(key_el) * math.cos(key_az), math.cos(key_el) * math.sin(key_az), math.sin(key_el)])
     tint = 1 + rng.uniform(-0.12, 0.12, 3)
@@ -244,8 +300,12 @@ def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = No
         fa, fe = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(5, 70))
         d = -np.array([math.cos(fe) * math.cos(fa), math.cos(fe) * math.sin(fa), math.sin(fe)])
         lights.append(Light(tuple(d), tuple(1 + rng.uniform(-0.1, 0.1, 3)), float(rng.uniform(0.1, 0.5))))
+    return lights
 
-    post = {
+
+def _draw_post(rng: np.random.Generator) -> dict:
+    """The camera effects and drawing style applied after rendering (see :func:`_post`)."""
+    return {
         "blur": 0.0 if rng.random() < 0.5 else float(rng.uniform(0.3, 1.2)),
         "noise": float(rng.uniform(0.0, 0.03)),
         "exposure": float(rng.uniform(0.8, 1.25)),
@@ -255,12 +315,61 @@ def make_scene(seed: int, size: int = 256, families: tuple[str, ...] | None = No
         "line_gray": float(rng.uniform(0.0, 0.35)),
         "line_px": float(rng.uniform(0.8, 2.0)),
     }
-    view = {"vfov_deg": vfov, "elevation_deg": elevation, "azimuth_deg": azimuth, "fill": fill}
+
+
+def make_scene(
+    seed: int, size: int = 256, families: tuple[str, ...] | None = None, *, clutter: bool = True, busy: bool = False
+) -> Scene:
+    """Draw one scene; everything random comes from ``seed``.
+
+    ``clutter=False`` leaves out the distractor objects (clean sets, figures, checks).
+    ``busy=True`` frames scenes as real photos often are (see :data:`BUSY_CLOSE_UP`); its
+    choices come from a second stream, so a scene without it is the same as before.
+    """
+    # The draws from ``rng`` (and ``extra``) happen in this order; a scene is its seed's.
+    rng = np.random.default_rng(seed)
+    extra = np.random.default_rng([seed, 1])
+    names = tuple(families) if families else tuple(FAMILIES)
+    family = str(rng.choice(names))
+    graph = draw_object(rng, family)
+    style = "sketch" if rng.random() < SKETCH_PROBABILITY else "photo"
+
+    mesh = _SceneMesh()
+    _add_parts(rng, graph, mesh)
+    obj = np.concatenate(mesh.verts)
+    lo, hi = obj.min(axis=0), obj.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    radius = float(np.linalg.norm(hi - lo) / 2)
+
+    camera, a, view = _draw_camera(rng, extra, busy, centre, radius, size)
+    graph = replace(graph, camera=camera)
+    if busy and extra.random() < BUSY_SECOND:
+        graph = _add_second(extra, names, family, centre, radius, a, graph, mesh)
+    graph = replace(
+        graph, parts=tuple(replace(p, color=_hex(mesh.surfaces[i].texture.base)) for i, p in enumerate(graph.parts))
+    )
+
+    if style == "photo":
+        _add_room(rng, mesh, centre, radius, a)
+        _add_distractors(rng, mesh, centre, radius, a, clutter)
+
+    lights = _draw_lights(rng)
+    post = _draw_post(rng)
     return Scene(
-        seed=seed, family=family, style=style, graph=graph,
-        vertices=np.concatenate(verts), faces=np.concatenate(faces), owner=np.concatenate(owner),
-        region=np.concatenate(region), coords=np.concatenate(coords), surfaces=tuple(surfaces),
-        lights=tuple(lights), ambient=float(rng.uniform(0.1, 0.35)), post=post, view=view,
+        seed=seed,
+        family=family,
+        style=style,
+        graph=graph,
+        vertices=np.concatenate(mesh.verts),
+        faces=np.concatenate(mesh.faces),
+        owner=np.concatenate(mesh.owner),
+        region=np.concatenate(mesh.region),
+        coords=np.concatenate(mesh.coords),
+        surfaces=tuple(mesh.surfaces),
+        lights=tuple(lights),
+        ambient=float(rng.uniform(0.1, 0.35)),
+        post=post,
+        view=view,
     )
 
 
@@ -400,7 +509,9 @@ def _photo(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, rot: np.
             albedo[sel] = surf.texture.albedo(s_along[sel], ang[sel], world[sel])
         else:
             # Not swept: planar texture coordinates from the world position (200 mm tiles).
-            u, v = (world[sel, 2], world[sel, 0] + world[sel, 1]) if surf.kind == WALL else (world[sel, 0], world[sel, 1])
+            u, v = (
+                (world[sel, 2], world[sel, 0] + world[sel, 1]) if surf.kind == WALL else (world[sel, 0], world[sel, 1])
+            )
             albedo[sel] = surf.texture.albedo(u / 200.0, v / 200.0 * math.pi, world[sel])
         spec[sel], shin[sel], metal[sel] = surf.specular, surf.shininess, surf.metallic
     shadow = np.ones((n, len(scene.lights)))
@@ -453,7 +564,9 @@ def instance_masks(scene: Scene, rendered: SceneRender, rng: np.random.Generator
         body = rendered.part == i
         found.append({"class": f"{kind}_body", "part": p.name, "cap": None, "mask": body})
         for cap, reg in (("start", Region.START_CAP), ("end", Region.END_CAP)):
-            found.append({"class": f"{kind}_profile", "part": p.name, "cap": cap, "mask": body & (rendered.region == reg)})
+            found.append(
+                {"class": f"{kind}_profile", "part": p.name, "cap": cap, "mask": body & (rendered.region == reg)}
+            )
     for inst in found:
         inst["pixels"] = int(inst["mask"].sum())
     visible = [x for x in found if x["pixels"] >= min_pixels]

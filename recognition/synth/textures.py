@@ -2,7 +2,7 @@
 
 Textures are functions of per-pixel surface attributes, evaluated only on the pixels a
 surface covers: for parts, the arc-length fraction ``s`` along the axis and the angle
-``a`` around it (from :class:`autosweep_cad.mesh.TriMesh` ``coords``); for the table,
+``a`` around it (from :class:`autosweep_cad.graph.tube.TriMesh` ``coords``); for the table,
 the wall and distractors, the world position. Everything is vectorized numpy and
 seeded, so a scene is a pure function of its seed.
 
@@ -20,9 +20,9 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFilter
 
-from ..shading import srgb_to_linear
+from recognition.synth.shading import srgb_to_linear
 
-__all__ = ["value_noise", "random_color", "PartTexture", "draw_part_texture", "background", "label_image"]
+__all__ = ["PartTexture", "background", "draw_part_texture", "label_image", "random_color", "value_noise"]
 
 Rng = np.random.Generator
 
@@ -100,7 +100,9 @@ def label_image(rng: Rng, width: int = 256, height: int = 96) -> np.ndarray:
     ink = tuple(int(255 - c) if rng.random() < 0.7 else int(c) for c in rng.integers(0, 256, 3))
     if rng.random() < 0.6:
         y0 = int(rng.integers(0, height // 2))
-        draw.rectangle([0, y0, width, y0 + int(rng.integers(6, height // 3))], fill=tuple(int(c) for c in rng.integers(0, 256, 3)))
+        draw.rectangle(
+            [0, y0, width, y0 + int(rng.integers(6, height // 3))], fill=tuple(int(c) for c in rng.integers(0, 256, 3))
+        )
     letters = "ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 "
     for line in range(int(rng.integers(1, 5))):
         text = "".join(rng.choice(list(letters), size=int(rng.integers(4, 24))))
@@ -160,7 +162,9 @@ def draw_part_texture(rng: Rng, seed: int) -> PartTexture:
     second = random_color(rng)
     label = label_image(rng) if kind == "label" else None
     lo = rng.uniform(0.1, 0.5)
-    return PartTexture(kind, base, second, float(rng.uniform(2, 10)), seed, (lo, min(0.95, lo + rng.uniform(0.2, 0.5))), label)
+    return PartTexture(
+        kind, base, second, float(rng.uniform(2, 10)), seed, (lo, min(0.95, lo + rng.uniform(0.2, 0.5))), label
+    )
 
 
 def background(rng: Rng, width: int, height: int) -> np.ndarray:
@@ -192,5 +196,5 @@ def background(rng: Rng, width: int, height: int) -> np.ndarray:
         else:
             draw.line([x0, y0, x1, y1], fill=c, width=int(rng.integers(1, 8)))
     canvas = canvas.filter(ImageFilter.GaussianBlur(float(rng.uniform(0.3, 3.0)) * width / 128))
-    arr = np.asarray(canvas.resize(full, Image.BILINEAR), dtype=float) / 255
-    return arr ** 2.2
+    arr = np.asarray(canvas.resize(full, Image.Resampling.BILINEAR), dtype=float) / 255
+    return arr**2.2

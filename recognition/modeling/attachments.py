@@ -1,0 +1,356 @@
+"""Profile-less parts that hang from a fitted parent (paper §5.4, last paragraph): handles
+lifted onto the parent's axis plane, legs standing on its end face, bodies that carry
+its axis on, and the label gaps that say which parent a part touches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autosweep_cad.graph import (
+    PartKind,
+)
+from autosweep_cad.graph.camera import Intrinsics
+from recognition.masks import Instance
+from recognition.modeling import axis as axis_mod
+from recognition.modeling.axis import pixel_axes
+from recognition.modeling.fitted import Fitted
+from recognition.modeling.options import ModelingOptions
+from recognition.modeling.planes import image_step, onto_plane
+from recognition.modeling.profile_fit import (
+    Rect3D,
+)
+from recognition.modeling.sweep import SweptAxis, mask_run, section_points, sweep_axis
+
+
+def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
+    """A profile-less body: its skeleton lifted onto the parent's axis plane."""
+    pc = parent.swept.centres
+    axis_dir = pc[-1] - pc[0]
+    axis_dir /= np.linalg.norm(axis_dir)
+    plane_n = parent.ref
+    parent2 = k.project(pc)
+    # Start the skeleton at its end nearest the parent's axis.
+    path2 = axis_mod.skeleton_path(body.mask, parent2[len(parent2) // 2])
+    if len(path2) < 4:
+        return None
+    path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
+    pts3 = onto_plane(path2, pc[0], plane_n, k)
+    # Radius: half the mask width at the middle of the path, as a circle at that depth.
+    mid = len(path2) // 2
+    d2 = path2[min(mid + 1, len(path2) - 1)] - path2[mid - 1]
+    d2 /= max(np.linalg.norm(d2), 1e-12)
+    run = mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
+    width_px = (run[1] - run[0]) if run else 4.0
+    r0 = 0.5 * width_px * pts3[mid, 2] / k.f
+    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
+    # The first frame was pinned to r0; use the fitted mid value at both ends instead.
+    sizes = swept.sizes.copy()
+    sizes[0] = sizes[1]
+    return Fitted(
+        body,
+        PartKind.CYLINDER,
+        SweptAxis(swept.centres, swept.tangents, sizes),
+        plane_n,
+        False,
+        None,
+        parent=parent.body.name,
+    )
+
+
+#: A profile-less part hangs straight from its parent (a table's leg, a lamp's stem) when
+#: its image axis allows a 3D axis within this angle (degrees) of the parent's.
+LEG_MAX_DEG = 20.0
+
+
+def fit_leg(
+    body: Instance,
+    parent: Fitted,
+    k: Intrinsics,
+    *,
+    coaxial_only: bool = False,
+    options: ModelingOptions = ModelingOptions(),
+) -> Fitted | None:
+    """A straight profile-less part parallel to its parent's axis, standing on one of the
+    parent's end faces (the paper: a profile-less body starts from its contact with an
+    already built body); None when the body's image axis is not such a line.
+
+    The end of the body's image axis nearest the parent is where it meets the parent, in
+    the plane of the parent's end face it hangs from; its ray meets that plane at the
+    part's top, and the part runs along the parent's axis to where it projects onto the
+    axis's other end."""
+    from scipy.ndimage import distance_transform_edt
+
+    pc = parent.swept.centres
+    a = pc[-1] - pc[0]
+    if np.linalg.norm(a) < 1e-12:
+        return None
+    a /= np.linalg.norm(a)
+    e2 = k.project(pc[[0, -1]])
+    ends = _straight_ends(body.mask)
+    if ends is None:
+        # Not a bar, but maybe a wide part centred on the parent's axis (a lamp's shade
+        # over its base, seen without its rim): it carries that axis on as a stem does.
+        ends = coaxial_ends(body.mask, e2) if options.coaxial_carry else None
+        if ends is None:
+            return None
+    gap = distance_transform_edt(~parent.body.mask)
+    h, w = gap.shape
+    near = [gap[min(max(int(p[1]), 0), h - 1), min(max(int(p[0]), 0), w - 1)] for p in ends]
+    p_top, p_bot = ends if near[0] <= near[1] else ends[::-1]
+    # On the parent's image axis (a lamp's stem under its shade) it is the parent's axis
+    # carried on, from the centre of the face it leaves; only a part off that line (a
+    # table's leg) is placed by where it meets the parent's outline.
+    line = (e2[1] - e2[0]) / max(np.linalg.norm(e2[1] - e2[0]), 1e-12)
+    off = [abs(float(np.cross(line, p - e2[0]))) for p in (p_top, p_bot)]
+    width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
+    if max(off) <= max(COAXIAL_PX, COAXIAL_SHARE * width):
+        for face, down in ((pc[-1], a), (pc[0], -a)):
+            face2 = k.project(face[None])[0]
+            if image_step(k, face, down) @ (p_bot - p_top) > 0 and np.linalg.norm(face2 - p_top) < np.linalg.norm(
+                face2 - p_bot
+            ):
+                return _coaxial_leg(body, parent, k, face, down, p_top, p_bot)
+    if coaxial_only:
+        return None
+    r1, r2 = k.ray(np.array([p_top, p_bot]))
+    # The part's axis lies in the plane through the camera and its image axis: there,
+    # the direction nearest the parent's axis (a thin parent's own axis is a few degrees
+    # off, which would walk a long leg off its mask).
+    m = np.cross(r1, r2)
+    m /= max(np.linalg.norm(m), 1e-12)
+    # It hangs from the far end face along the axis, or rises from the profile's face.
+    for face, down in ((pc[-1], a), (pc[0], -a)):
+        d3 = down - (down @ m) * m
+        if np.linalg.norm(d3) < 1e-9:
+            continue
+        d3 /= np.linalg.norm(d3)
+        if d3 @ down < math.cos(math.radians(LEG_MAX_DEG)) or abs(a @ r1) < 1e-9:
+            continue
+        top = r1 * ((a @ face) / (a @ r1))
+        if top[2] > 0 and image_step(k, top, d3) @ (p_bot - p_top) > 0:
+            break
+    else:
+        return None
+    return _leg_between(body, parent, k, top, d3, p_bot)
+
+
+#: A leg whose image axis lies within this many pixels, or this share of its width, of its
+#: parent's image axis continues the parent's axis.
+COAXIAL_PX = 1.5
+
+
+COAXIAL_SHARE = 0.5
+
+
+#: A body is a straight bar when it fills this share of its oriented bounding box (a box
+#: leg seen obliquely ends in slanted faces: 0.7 to 0.8; a mug's handle: under 0.5) ...
+STRAIGHT_FILL = 0.65
+
+
+#: ... and that box is at least this many times longer than wide.
+STRAIGHT_ELONGATION = 2.0
+
+
+def coaxial_ends(mask: np.ndarray, axis2: np.ndarray) -> np.ndarray | None:
+    """The two ends (2, 2) of a body's extent along the parent's image axis ``axis2``
+    (2, 2) when the body is centred on that line, else None.
+
+    Centred: across each slice square to the line, the mask's middle lies within
+    :data:`COAXIAL_SHARE` of its half-width of the line, in most slices."""
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 10:
+        return None
+    line = axis2[1] - axis2[0]
+    if np.linalg.norm(line) < 1e-9:
+        return None
+    line = line / np.linalg.norm(line)
+    rel = np.column_stack([xs, ys]) + 0.5 - axis2[0]
+    along, across = rel @ line, rel @ np.array([-line[1], line[0]])
+    t = np.floor(along).astype(int)
+    t -= t.min()
+    lo = np.full(t.max() + 1, np.inf)
+    hi = np.full(t.max() + 1, -np.inf)
+    np.minimum.at(lo, t, across)
+    np.maximum.at(hi, t, across)
+    seen = np.isfinite(lo)
+    mid, half = 0.5 * (lo[seen] + hi[seen]), 0.5 * (hi[seen] - lo[seen]) + 0.5
+    if np.mean(np.abs(mid) <= np.maximum(COAXIAL_PX, COAXIAL_SHARE * half)) < COAXIAL_SLICES:
+        return None
+    return axis2[0] + np.outer([along.min(), along.max()], line)
+
+
+#: ... in this share of the slices along the line.
+COAXIAL_SLICES = 0.8
+
+
+def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
+    """The two ends (2, 2) of a straight bar's image axis, or None if the mask is no bar.
+
+    The principal axis of the pixels, not the skeleton: a rectangle's pruned skeleton
+    still runs into opposite corners, which tilts it."""
+    axes = pixel_axes(mask, 10)
+    if axes is None:
+        return None
+    pts, c, vt = axes
+    along, across = (pts - c) @ vt[0], (pts - c) @ vt[1]
+    length, width = np.ptp(along) + 1.0, np.ptp(across) + 1.0
+    if length < STRAIGHT_ELONGATION * width or len(pts) < STRAIGHT_FILL * length * width:
+        return None
+    return np.array([c + along.min() * vt[0], c + along.max() * vt[0]])
+
+
+def _coaxial_leg(
+    body: Instance,
+    parent: Fitted,
+    k: Intrinsics,
+    face: np.ndarray,
+    down: np.ndarray,
+    p_top: np.ndarray,
+    p_bot: np.ndarray,
+) -> Fitted | None:
+    """A part carrying its parent's axis on from the end face ``face`` along ``down``,
+    its mask running from ``p_top`` to ``p_bot`` along the parent's image axis.
+
+    It starts where its mask does: at the face for a stem, beyond it for a part held off
+    the face (a shade over a lamp's base, its own stem between). A round part's mask runs
+    past its axis's ends by the depth of the end caps' ellipses, so the axis is drawn in
+    by that much at a free end (as :func:`straight_sweep` does for a profile's far end)."""
+    span = float(np.linalg.norm(p_bot - p_top))
+    u2 = (p_bot - p_top) / max(span, 1e-12)
+    start = _reach(k, face, down, p_top)
+    held_off = start > 0
+    leg = _leg_between(body, parent, k, face + down * start, down, p_bot)
+    if leg is None or not body.cls.is_cylinder:
+        return leg
+    for _ in range(2):  # the caps' sizes and the ends' places depend on each other
+        near, far = (_cap_depth_px(k, leg, end, out) for end, out in ((0, -u2), (-1, u2)))
+        top = p_top + u2 * near if held_off else p_top
+        if span - near * held_off - far < 0.3 * span:
+            break  # caps as deep as the part is long: keep the mask's ends
+        again = _leg_between(body, parent, k, face + down * _reach(k, face, down, top), down, p_bot - u2 * far)
+        if again is None:
+            break
+        leg = again
+    return leg
+
+
+def _cap_depth_px(k: Intrinsics, leg: Fitted, end: int, outward: np.ndarray) -> float:
+    """How far (pixels) the round section at axis end ``end`` (0 or -1) reaches past that
+    end's image along ``outward``, sized as the frames a fifth of the way in are (the end
+    frames see the cap's arc, not the sides)."""
+    sw = leg.swept
+    n = len(sw.sizes)
+    inner = sw.sizes[int(0.2 * (n - 1))] if end == 0 else sw.sizes[int(0.8 * (n - 1))]
+    c = sw.centres[end]
+    sec = k.project(c + inner * (section_points(c, sw.tangents[end], leg.ref, None) - c))
+    return max(0.0, float(((sec - k.project(c[None])[0]) @ outward).max()))
+
+
+def _reach(k: Intrinsics, origin: np.ndarray, d: np.ndarray, p2: np.ndarray) -> float:
+    """How far (mm, >= 0) along the 3D line ``origin + t d`` the point lies whose image is
+    nearest the pixel ``p2``."""
+    ts = np.linspace(0.0, 4.0 * float(np.linalg.norm(origin)), 4000)
+    proj = k.project(origin + np.outer(ts, d))
+    return float(ts[np.argmin(np.linalg.norm(proj - p2, axis=1))])
+
+
+def _leg_between(
+    body: Instance, parent: Fitted, k: Intrinsics, top: np.ndarray, d3: np.ndarray, p_bot: np.ndarray
+) -> Fitted | None:
+    """The straight part from ``top`` along ``d3`` to the point that projects nearest
+    ``p_bot``, with sections sized to the body's mask."""
+    length = _reach(k, top, d3, p_bot)
+    if length <= 0:
+        return None
+    foot = top + d3 * length
+    mid = 0.5 * (top + foot)
+    m2 = k.project(np.array([top, foot]))
+    d2 = (m2[1] - m2[0]) / max(np.linalg.norm(m2[1] - m2[0]), 1e-12)
+    run = mask_run(body.mask, k.project(mid[None])[0], np.array([-d2[1], d2[0]]))
+    width = ((run[1] - run[0]) if run else 4.0) * mid[2] / k.f
+    ref = parent.ref - (parent.ref @ d3) * d3
+    if np.linalg.norm(ref) < 1e-9:
+        ref = np.cross(d3, [1.0, 0, 0])
+    ref /= np.linalg.norm(ref)
+    cyl = body.cls.is_cylinder
+    prof = None if cyl else Rect3D(top, np.cross(ref, -d3), ref, width, width)
+    swept = sweep_axis(
+        np.array([top, foot]),
+        body.mask,
+        k,
+        ref=ref,
+        size0=width / 2 if cyl else 1.0,
+        half=None if cyl else (width / 2, width / 2),
+        hold_end=False,
+    )
+    sizes = swept.sizes.copy()
+    sizes[0] = sizes[1]
+    if not cyl:
+        sizes /= sizes[0]
+        assert prof is not None  # made above for a cuboid
+        prof = Rect3D(top, prof.u, prof.v, width * swept.sizes[1], width * swept.sizes[1])
+    kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
+    return Fitted(body, kind, SweptAxis(swept.centres, swept.tangents, sizes), ref, True, prof, parent=parent.body.name)
+
+
+def legs_on_common_ground(fitted: dict[str, Fitted], k: Intrinsics) -> None:
+    """Legs of one parent end on one floor (in place).
+
+    A leg is lifted from where it meets its parent in the image; for a back leg that is
+    the parent's near edge, which places it too close and so too short (seen from above,
+    its foot comes out above the others'). The farthest-reaching foot marks the floor, a
+    plane across the parent's axis; a shorter leg is re-lifted from its foot on that
+    floor, up to the parent's face along its own axis."""
+    legs: dict[str, list[str]] = {}
+    for n, f in fitted.items():
+        if f.parent is not None and f.straight and f.parent in fitted:
+            legs.setdefault(f.parent, []).append(n)
+    for parent, names in legs.items():
+        pc = fitted[parent].swept.centres
+        a = (pc[-1] - pc[0]) / max(np.linalg.norm(pc[-1] - pc[0]), 1e-12)
+        axis = {n: fitted[n].swept.centres[-1] - fitted[n].swept.centres[0] for n in names}
+        for down in (a, -a):
+            same = [n for n in names if axis[n] @ down > 0]
+            if len(same) < 2:
+                continue
+            reach = {n: float(fitted[n].swept.centres[-1] @ down) for n in same}
+            floor = max(reach.values())
+            for n in same:
+                f = fitted[n]
+                d3 = axis[n] / np.linalg.norm(axis[n])
+                foot2 = k.project(f.swept.centres[-1][None])[0]
+                ray = k.ray(foot2[None])[0]
+                if reach[n] >= floor * (1 - 1e-6) or down @ ray <= 1e-9:
+                    continue
+                foot = ray * (floor / (down @ ray))
+                top = foot - d3 * ((floor - float(f.swept.centres[0] @ down)) / (d3 @ down))
+                leg = _leg_between(f.body, fitted[parent], k, top, d3, foot2)
+                if leg is not None:
+                    fitted[n] = leg
+
+
+#: A profile-less body hangs from the nearest fitted part within this share of the image
+#: height (else it is modeled on its own, seen from the side).
+NEAR_SHARE = 0.03
+
+
+class Gaps:
+    """Pixel gaps from bodies to fitted parts, each body's distance map made once."""
+
+    def __init__(self) -> None:
+        self.dist: dict[str, np.ndarray] = {}
+
+    def nearest(self, body: Instance, fitted: dict[str, Fitted]) -> tuple[str | None, float]:
+        from scipy.ndimage import distance_transform_edt
+
+        if not fitted:
+            return None, math.inf
+        if body.name not in self.dist:
+            self.dist[body.name] = distance_transform_edt(~body.mask)
+        dist = self.dist[body.name]
+        gaps = {name: float(dist[f.body.mask].min()) for name, f in fitted.items()}
+        name = min(gaps, key=gaps.__getitem__)
+        return name, gaps[name]

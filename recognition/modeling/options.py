@@ -1,0 +1,37 @@
+"""The modeling stage's switches: each sub-step that a caller may turn off to measure
+what it gives (the tests and benchmarks do; a user has no reason to)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from autosweep_cad.graph import Part
+
+__all__ = ["ModelingOptions"]
+
+
+@dataclass(frozen=True)
+class ModelingOptions:
+    """All on by default, which is the stage as the README describes it.
+
+    ``contact_placement``: touching parts are brought to one depth
+    (:func:`recognition.modeling.assembly.place_by_contact`); off, each stays at the depth
+    its own profile gave it.
+    ``legs``: a straight profile-less part stands on its parent's end face, parallel to
+    its axis (:func:`recognition.modeling.attachments.fit_leg`); off, it is lifted as a
+    handle.
+    ``coaxial_carry``: a wide profile-less body centred on its parent's axis carries
+    that axis on (:func:`recognition.modeling.attachments.coaxial_ends`).
+    ``plane_search``: a curved axis is lifted onto the plane about the profile's axis
+    whose sweep has the steadiest sizes; off, onto the first candidate (the plane that
+    faces the camera).
+    ``review``: called on each part once its sweep is valid, before the graph's rules
+    judge it; what it returns is modeled instead (a test injects a broken part here).
+    """
+
+    contact_placement: bool = True
+    legs: bool = True
+    coaxial_carry: bool = True
+    plane_search: bool = True
+    review: Callable[[Part], Part] | None = None

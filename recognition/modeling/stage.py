@@ -1,0 +1,280 @@
+"""Photo + part masks -> part graph: the AutoSweep modeling stage (paper §5), end to end.
+
+1. :mod:`recognition.modeling.labelling` pairs profiles with bodies.
+2. :mod:`recognition.modeling.profile_fit` fits each profile's 3D circle or rectangle.
+3. :mod:`recognition.modeling.axis` finds each body's axis (straight, or a pruned skeleton).
+4. :mod:`recognition.modeling.sweep` fits the per-frame sizes along it.
+5. Profile-less bodies (handles) are lifted onto their parent's axis plane; elongated
+   ones with nothing to attach to are modeled as seen from the side.
+
+The focal length, when not given, comes from a rectangle's vanishing points where they
+are finite, and is otherwise a typical camera's (:func:`estimate_focal` says why). The
+result is
+placed in the part graph's world frame: Z along the first body's outward profile normal
+(up for an object seen from above its top), base on the XY plane, scaled so the largest
+dimension is ``size_mm``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autosweep_cad.errors import BadInputError, NothingFoundError
+from autosweep_cad.graph import (
+    PartGraph,
+)
+from autosweep_cad.graph.camera import Intrinsics
+from recognition.masks import Instance, MaskSet
+from recognition.modeling.assembly import place_by_contact, to_graph
+from recognition.modeling.attachments import NEAR_SHARE, Gaps, fit_handle, fit_leg, legs_on_common_ground
+from recognition.modeling.body import fit_body
+from recognition.modeling.fitted import Fitted
+from recognition.modeling.focal import FOV_RANGE_DEG, estimate_focal
+from recognition.modeling.labelling import label_instances
+from recognition.modeling.options import ModelingOptions
+from recognition.modeling.side_view import fit_box_side, fit_side_view
+
+__all__ = [
+    "DEFAULT_SIZE_MM",
+    "FOV_RANGE_DEG",
+    "FittedParts",
+    "ModelingResult",
+    "NothingFoundError",
+    "fit_parts",
+    "graph_from_fit",
+    "model_from_masks",
+]
+
+
+DEFAULT_SIZE_MM = 100.0
+
+
+#: Masks are fitted at this resolution (long side, pixels) at most; the 3D result is the
+#: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
+WORK_PX = 512
+
+
+@dataclass(frozen=True)
+class ModelingResult:
+    graph: PartGraph
+    focal_px: float
+    #: Where the focal length came from: "estimated", "given", or "EXIF" (set by the run).
+    focal_from: str
+    warnings: tuple[str, ...]
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def focal_estimated(self) -> bool:
+        return self.focal_from == "estimated"
+
+
+def fit_all(
+    masks: MaskSet,
+    labels,
+    k: Intrinsics,
+    warnings: list[str],
+    curved: dict[str, float] | None = None,
+    options: ModelingOptions = ModelingOptions(),
+) -> list[Fitted]:
+    """Every body fitted in the camera frame: those with a profile first, then the
+    profile-less ones (hung from a parent, or seen from the side), then placed at one depth."""
+    curved = curved or {}
+    fitted: dict[str, Fitted] = {}
+    unions: dict[str, np.ndarray] = {}
+    for body in masks.bodies:
+        profs = labels.profiles_of[body.name]
+        if not profs:
+            continue
+        # Its own kind first (labelling lets the other kind cap a body only at a cost).
+        prof = max(profs, key=lambda p: (p.cls.is_cylinder == body.cls.is_cylinder, p.area))
+        if len(profs) > 1:
+            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest of its kind ({prof.name})")
+        union = unions[body.name] = body.mask | prof.mask
+        try:
+            fitted[body.name] = fit_body(body, prof, union, k, curved.get(body.name), options)
+        except BadInputError as err:  # a degenerate profile: model the body without it
+            warnings.append(f"{err}; {body.name} modeled as a profile-less part")
+    _fit_profileless(masks, labels, k, warnings, curved, options, fitted)
+    legs_on_common_ground(fitted, k)
+    for name, f in fitted.items():
+        unions.setdefault(name, f.body.mask)
+    if options.contact_placement:
+        place_by_contact(fitted, unions, k, masks.height)
+    return list(fitted.values())
+
+
+def _fit_profileless(
+    masks: MaskSet,
+    labels,
+    k: Intrinsics,
+    warnings: list[str],
+    curved: dict[str, float],
+    options: ModelingOptions,
+    fitted: dict[str, Fitted],
+) -> None:
+    """The bodies without a profile, into ``fitted``: labelled attachments first, then the
+    nearest to what is fitted (a part reached only through another, a lamp's shade over
+    its stem, waits for that one and can then hang from it)."""
+    pending = [b for b in masks.bodies if b.name not in fitted]
+    reach = Gaps()
+    while pending:
+        body = min(pending, key=lambda b: (labels.parent_of.get(b.name) is None, reach.nearest(b, fitted)[1]))
+        pending.remove(body)
+        parent = labels.parent_of.get(body.name)
+        if parent is None:
+            name, gap = reach.nearest(body, fitted)
+            parent = name if gap <= NEAR_SHARE * masks.height else None
+        if parent is None or parent not in fitted:
+            side, how = _fit_alone(body, k, curved, options)
+            if side is None:
+                warnings.append(
+                    f"{body.name}: no profile and no body within {NEAR_SHARE:.0%} of the image height; skipped"
+                )
+            else:
+                warnings.append(f"{body.name}: no visible profile; modeled as {how}")
+                fitted[body.name] = side
+            continue
+        try:
+            h = _fit_attached(body, parent, fitted, k, options)
+        except BadInputError as err:
+            warnings.append(f"{body.name}: {err}; skipped")
+            continue
+        if h is None:
+            warnings.append(f"{body.name}: too small to find an axis; skipped")
+            continue
+        fitted[body.name] = h
+
+
+def _fit_alone(
+    body: Instance, k: Intrinsics, curved: dict[str, float], options: ModelingOptions
+) -> tuple[Fitted | None, str]:
+    """A profile-less body with nothing to hang from, and how it was modeled."""
+    if body.cls.is_cylinder:
+        return fit_side_view(body, k, options=options), "seen from the side (round sections)"
+    # A bar the classifier calls bent is swept along its skeleton; a straight one (or no
+    # classifier's word) is a box whose top is seen edge-on.
+    bent = curved.get(body.name, 0.0) > 0.5
+    side, how = (
+        (fit_side_view(body, k, square=True, options=options), "a bent bar seen from the side (square sections)")
+        if bent
+        else (None, "")
+    )
+    if side is None:
+        side, how = fit_box_side(body, k), "a box with its top edge-on"
+    return side, how
+
+
+def _fit_attached(
+    body: Instance, parent: str, fitted: dict[str, Fitted], k: Intrinsics, options: ModelingOptions
+) -> Fitted | None:
+    """A profile-less body hung from ``parent``: a leg on its end face, else a part on
+    another fitted part's axis line, else a handle."""
+    h = fit_leg(body, fitted[parent], k, options=options) if options.legs else None
+    # On another fitted part's axis line, it carries that axis on, touching it or not (a
+    # shade over its base, the stem between hidden or in pieces).
+    for other in sorted(fitted, key=lambda n: -fitted[n].body.area):
+        if h is None and other != parent and options.legs:
+            h = fit_leg(body, fitted[other], k, coaxial_only=True, options=options)
+    return h or fit_handle(body, fitted[parent], k)
+
+
+def downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
+    scale = px / max(masks.width, masks.height)
+    if scale >= 1:
+        return masks, 1.0
+    from PIL import Image
+
+    w, h = max(8, round(masks.width * scale)), max(8, round(masks.height * scale))
+    inst = tuple(
+        Instance(
+            i.cls,
+            i.number,
+            np.asarray(Image.fromarray(i.mask.astype(np.uint8) * 255).resize((w, h), Image.Resampling.BILINEAR)) >= 128,
+            i.source,
+        )
+        for i in masks.instances
+    )
+    inst = tuple(i for i in inst if i.mask.any())
+    return MaskSet(w, h, inst, masks.warnings), w / masks.width
+
+
+@dataclass(frozen=True)
+class FittedParts:
+    """The modeling stage up to its part graph: every part fitted in the camera frame.
+
+    The half of the stage that needs no CAD kernel (masks, numpy, the classifier); the
+    graph itself is checked against the kernel's sweep (:func:`graph_from_fit`). A cold
+    ``autosweep run`` fits in a worker process while the CLI imports the kernel."""
+
+    fitted: tuple
+    focal_px: float  # at the masks' full resolution
+    width: int
+    height: int
+    estimated: bool
+    warnings: tuple[str, ...]
+    seconds: dict
+    options: ModelingOptions = ModelingOptions()
+
+
+def fit_parts(
+    masks: MaskSet, *, focal_px: float | None = None, classifier=None, options: ModelingOptions = ModelingOptions()
+) -> FittedParts:
+    """Labelling, classification, focal length and the fit of every part (see
+    :func:`model_from_masks`)."""
+    t0 = time.perf_counter()
+    full_w, full_h = masks.width, masks.height
+    masks, work_scale = downsample(masks, WORK_PX)
+    warnings = list(masks.warnings)
+    labels = label_instances(masks)
+    for p in labels.unassigned:
+        warnings.append(f"{p.source}: no body within 3% of the image height; profile skipped")
+    t1 = time.perf_counter()
+    cx, cy = masks.width / 2, masks.height / 2
+    estimated = focal_px is None
+    curved = None
+    if classifier is not None:
+        profiles = masks.union(masks.profiles)
+        curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
+    t_classify = time.perf_counter()
+    f = estimate_focal(masks, labels, cx, cy) if focal_px is None else float(focal_px) * work_scale
+    t2 = time.perf_counter()
+    fitted = fit_all(masks, labels, Intrinsics.square(f, masks.width, masks.height, cx, cy), warnings, curved, options)
+    if not fitted:
+        raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
+    t3 = time.perf_counter()
+    seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2}
+    # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
+    return FittedParts(tuple(fitted), f / work_scale, full_w, full_h, estimated, tuple(warnings), seconds, options)
+
+
+def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: str = "model") -> ModelingResult:
+    """The fitted parts as a validated part graph, each sweep checked by the kernel."""
+    t0 = time.perf_counter()
+    warnings = list(fit.warnings)
+    k = Intrinsics.square(fit.focal_px, fit.width, fit.height)
+    graph = to_graph(list(fit.fitted), k, fit.width, fit.height, size_mm, name, warnings, review=fit.options.review)
+    seconds = {**fit.seconds, "graph": time.perf_counter() - t0}
+    return ModelingResult(graph, fit.focal_px, "estimated" if fit.estimated else "given", tuple(warnings), seconds)
+
+
+def model_from_masks(
+    masks: MaskSet,
+    *,
+    focal_px: float | None = None,
+    size_mm: float = DEFAULT_SIZE_MM,
+    name: str = "model",
+    classifier=None,
+    options: ModelingOptions = ModelingOptions(),
+) -> ModelingResult:
+    """The modeling stage: validated masks in, a validated part graph out.
+
+    ``classifier``: the straight/curved trajectory classifier
+    (:class:`recognition.vision.trajectory_class.TrajectoryClassifier`, or anything with its
+    ``p_curved(body, profiles)``); None leaves the choice to the geometry. ``options``
+    turns sub-steps off (:class:`recognition.modeling.options.ModelingOptions`).
+    """
+    fit = fit_parts(masks, focal_px=focal_px, classifier=classifier, options=options)
+    return graph_from_fit(fit, size_mm=size_mm, name=name)

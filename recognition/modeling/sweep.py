@@ -1,0 +1,252 @@
+"""Sweeping (paper §5.4): frames along the 3D axis, per-frame size fitted to the mask.
+
+Frames are placed uniformly along the lifted 3D axis. For each frame the cross-section
+(circle or rectangle, perpendicular to the axis) is projected, and its size is the one
+whose projected extent across the projected axis matches the mask's extent on the same
+line. Near the far end the body's outline is the end cap's arc, not the sides; there the
+size follows the side frames' trend, kept inside the mask, and the end itself is placed
+where the projected end cap reaches the mask's end. Sizes are then Laplacian-smoothed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autosweep_cad.errors import BadInputError
+from autosweep_cad.graph.camera import Intrinsics
+
+__all__ = ["FRAMES", "SweptAxis", "laplacian_smooth", "mask_run", "section_points", "sweep_axis"]
+
+FRAMES = 40
+SMOOTH_ITERATIONS = 3
+SMOOTH_WEIGHT = 0.3
+
+
+@dataclass(frozen=True)
+class SweptAxis:
+    """A swept part in the camera frame: ``centres`` (m, 3), ``tangents`` (m, 3) and
+    ``sizes`` (m,), the section's scale relative to ``sizes[0]`` (or radius in mm-units)."""
+
+    centres: np.ndarray
+    tangents: np.ndarray
+    sizes: np.ndarray
+
+
+def laplacian_smooth(
+    values: np.ndarray, iterations: int = SMOOTH_ITERATIONS, weight: float = SMOOTH_WEIGHT
+) -> np.ndarray:
+    v = values.astype(float).copy()
+    for _ in range(iterations):
+        inner = v[1:-1] + weight * (0.5 * (v[:-2] + v[2:]) - v[1:-1])
+        v[1:-1] = inner
+    return v
+
+
+def section_points(
+    centre: np.ndarray, tangent: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32
+) -> np.ndarray:
+    """Points of a unit-size section: a circle (half None) or a rectangle of half-sizes."""
+    u = ref - (ref @ tangent) * tangent
+    u /= np.linalg.norm(u)
+    v = np.cross(tangent, u)
+    if half is None:
+        t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+        return centre + np.outer(np.cos(t), u) + np.outer(np.sin(t), v)
+    hu, hv = half
+    corners = np.array([[-hu, -hv], [hu, -hv], [hu, hv], [-hu, hv]])
+    return centre + corners[:, :1] * u + corners[:, 1:] * v
+
+
+def mask_run(
+    mask: np.ndarray, origin: np.ndarray, direction: np.ndarray, step: float = 0.5
+) -> tuple[float, float] | None:
+    """Extent (neg, pos) of the mask run along ``direction`` through ``origin`` (pixels)."""
+    h, w = mask.shape
+    span = float(np.hypot(h, w))
+    s = np.arange(-span, span, step)
+    pts = origin + np.outer(s, direction)
+    xi, yi = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    inside = np.zeros(len(s), dtype=bool)
+    inside[ok] = mask[yi[ok], xi[ok]]
+    mid = len(s) // 2
+    # Start from the sample nearest the origin that is inside.
+    idx = np.flatnonzero(inside)
+    if idx.size == 0:
+        return None
+    c = idx[np.argmin(np.abs(idx - mid))]
+    if abs(c - mid) * step > 3:
+        return None
+    lo = c
+    while lo > 0 and inside[lo - 1]:
+        lo -= 1
+    hi = c
+    while hi < len(s) - 1 and inside[hi + 1]:
+        hi += 1
+    return float(s[lo] - step / 2), float(s[hi] + step / 2)
+
+
+def sweep_axis(
+    axis: np.ndarray,
+    mask: np.ndarray,
+    k: Intrinsics,
+    *,
+    ref: np.ndarray,
+    size0: float,
+    half: tuple[float, float] | None = None,
+    frames: int = FRAMES,
+    hold_end: bool = True,
+    inscribed_end: bool = False,
+) -> SweptAxis:
+    """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
+
+    ``ref`` orients the section (a direction not along the axis); ``size0`` is the
+    section size at the first frame (the profile's radius, or 1 for rectangles scaled
+    from ``half``). The first frame keeps ``size0`` (it is the fitted profile).
+    ``hold_end``: sizes in the end-cap zone follow the side frames' trend
+    (:func:`_hold_end`); ``inscribed_end``: and are kept inside the mask there.
+    """
+    from recognition.modeling.axis import resample
+
+    pts = resample(axis, frames)
+    tang = np.gradient(pts, axis=0)
+    norms = np.linalg.norm(tang, axis=1, keepdims=True)
+    if not np.all(norms > 1e-9):
+        raise BadInputError("axis", "the body's axis has no length in the image")
+    tang /= norms
+    sizes = np.full(frames, np.nan)
+    sizes[0] = size0
+    c2 = k.project(pts)
+    for i in range(1, frames):
+        d2 = c2[min(i + 1, frames - 1)] - c2[max(i - 1, 0)]
+        if np.linalg.norm(d2) < 1e-9:
+            continue
+        d2 /= np.linalg.norm(d2)
+        across = np.array([-d2[1], d2[0]])
+        run = mask_run(mask, c2[i], across)
+        if run is None:
+            continue
+        unit = section_points(pts[i], tang[i], ref, half)
+        sec = k.project(unit)
+        proj = (sec - c2[i]) @ across
+        extent = proj.max() - proj.min()
+        if extent <= 1e-9:
+            continue
+        # Projected extent is nearly linear in the section size: two fixed-point steps.
+        size = (run[1] - run[0]) / extent
+        sec2 = k.project(pts[i] + size * (unit - pts[i]))
+        proj2 = (sec2 - c2[i]) @ across
+        size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
+        sizes[i] = size
+    valid = np.isfinite(sizes)
+    if valid.sum() < 2:
+        sizes[:] = size0
+    else:
+        idx = np.arange(frames)
+        sizes = np.interp(idx, idx[valid], sizes[valid])
+    if hold_end:
+        held = _hold_end(pts, tang, c2, sizes, k, ref, half)
+        if inscribed_end:
+            zone = held != sizes
+            if zone.any():
+                guess = np.where(zone, held, np.nan)[1:]
+                ins = _inscribed(mask, k, pts[1:], tang[1:], ref, half, 0.5 * guess * 1.0001)
+                ins = np.concatenate([[np.nan], ins])
+                held = np.where(zone & np.isfinite(ins), np.minimum(held, ins), held)
+        sizes = held
+    sizes = laplacian_smooth(sizes)
+    sizes[0] = size0
+    return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
+
+
+#: Everywhere but the end, a frame's size matches its section's projected extent across
+#: the projected axis to the mask's run on that line. In the end-cap zone the outline runs
+#: across the axis, and ``inscribed_end`` also keeps each section's projected outline
+#: inside the mask (the paper's "samples outside the mask" term). Taken everywhere, that
+#: measured worse on the benchmark set (3D median 1.62% -> 2.44%): one notch in a mask
+#: shrinks a whole section.
+#: A projected outline sample counts as outside beyond this distance (pixels) from the
+#: mask's boundary ...
+INSCRIBED_SLACK_PX = 0.5
+#: ... and a section is inside while at most this share of its samples are outside.
+INSCRIBED_SHARE = 0.1
+
+
+def _signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Distance (pixels) to the mask's boundary, positive outside, at pixel centres."""
+    from scipy.ndimage import distance_transform_edt
+
+    return np.where(mask, -distance_transform_edt(mask), distance_transform_edt(~mask)) + np.where(mask, 0.5, -0.5)
+
+
+def _outline_offsets(centres, tangents, ref, half, n: int = 48) -> np.ndarray:
+    """(m, n, 3) offsets from each centre to its unit section's outline samples."""
+    out = np.empty((len(centres), n, 3))
+    for i, (c, t) in enumerate(zip(centres, tangents)):
+        if half is None:
+            out[i] = section_points(c, t, ref, None, n) - c
+        else:
+            corners = section_points(c, t, ref, half) - c
+            w = np.linspace(0, 1, n // 4, endpoint=False)[:, None]
+            out[i] = np.concatenate([p + w * (q - p) for p, q in zip(corners, np.roll(corners, -1, axis=0))])
+    return out
+
+
+def _inscribed(
+    mask, k: Intrinsics, centres, tangents, ref, half, guess: np.ndarray, iterations: int = 14
+) -> np.ndarray:
+    """Per frame, the largest section size whose projected outline lies inside the mask
+    (bisection on all frames at once, up to twice the width estimate ``guess``); NaN where
+    the frame's centre is off the mask or there is no estimate."""
+    from scipy.ndimage import map_coordinates
+
+    sdf = _signed_distance(mask)
+    off = _outline_offsets(centres, tangents, ref, half)
+    hi = np.where(np.isfinite(guess), 2.0 * guess, np.nan)
+    lo = np.zeros_like(hi)
+
+    def inside(s: np.ndarray) -> np.ndarray:
+        p = centres[:, None, :] + s[:, None, None] * off
+        z = np.maximum(p[..., 2], 1e-9)
+        x, y = k.f * p[..., 0] / z + k.cx - 0.5, k.f * p[..., 1] / z + k.cy - 0.5
+        d = map_coordinates(sdf, [y.ravel(), x.ravel()], order=1, mode="nearest").reshape(x.shape)
+        return (d > INSCRIBED_SLACK_PX).mean(axis=1) <= INSCRIBED_SHARE
+
+    ok = np.isfinite(hi)
+    hi_safe = np.where(ok, hi, 0.0)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi_safe)
+        good = inside(mid)
+        lo = np.where(good, mid, lo)
+        hi_safe = np.where(good, hi_safe, mid)
+    out = np.where(ok & (lo > 1e-3 * np.nanmax(np.where(ok, hi, 0.0), initial=1.0)), lo, np.nan)
+    return out
+
+
+def _hold_end(pts, tang, c2, sizes, k, ref, half) -> np.ndarray:
+    """Near the end the mask's outline is the end cap's arc, not the sides: there the
+    size follows the trend of the last side frames (a line fitted to them), so a tapered
+    body keeps tapering into its end."""
+    end = len(pts) - 1
+    d2 = c2[end] - c2[end - 1]
+    if np.linalg.norm(d2) < 1e-9:
+        return sizes
+    d2 /= np.linalg.norm(d2)
+    sec = k.project(pts[end] + sizes[end] * (section_points(pts[end], tang[end], ref, half) - pts[end]))
+    depth = float(((sec - c2[end]) @ d2).max())
+    along = (c2 - c2[end]) @ d2
+    zone = along > -depth
+    if zone.all():
+        return sizes
+    side = np.flatnonzero(~zone)
+    fit = side[-min(8, len(side)) :]
+    out = sizes.copy()
+    if len(fit) >= 3:
+        slope, icpt = np.polyfit(along[fit], sizes[fit], 1)
+        out[zone] = np.maximum(slope * along[zone] + icpt, 0.3 * sizes[side[-1]])
+    else:
+        out[zone] = sizes[side[-1]]
+    return out

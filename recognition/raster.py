@@ -1,0 +1,174 @@
+"""A vectorized z-buffer rasterizer in numpy: triangle meshes seen through a pinhole camera.
+
+Chosen over pyrender/OSMesa, VTK offscreen or Blender because it needs nothing beyond
+numpy, runs headless on any CPU, is deterministic to the bit, and gives the exact ground
+truth the data engine needs (per-pixel depth, triangle id and barycentrics, so masks,
+normals, edges and texture coordinates come from the same pass as the image).
+
+Conventions follow the part graph's camera: OpenCV axes (x right, y down, z forward),
+intrinsics in pixels, pixel ``(row i, column j)`` centred at ``(j + 0.5, i + 0.5)``.
+
+The core is :func:`rasterize`: every (triangle, pixel-in-its-bounding-box) pair is
+tested at once with edge functions, and the nearest hit per pixel wins. Back faces are
+culled, which is exact for the closed meshes this project renders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from autosweep_cad.graph.camera import Intrinsics
+
+__all__ = ["Raster", "rasterize"]
+
+#: Triangles nearer than this to the camera plane (mm) are dropped, not clipped.
+NEAR_MM = 1e-3
+#: Upper bound on (triangle, pixel) pairs tested in one vectorized batch (memory cap).
+BATCH_PAIRS = 2_000_000
+
+
+@dataclass(frozen=True)
+class Raster:
+    """Per-pixel result of :func:`rasterize`, arrays of shape (H, W[, 3]).
+
+    ``depth`` : z in the camera frame (inf where empty); ``face`` : triangle index or -1;
+    ``bary`` : perspective-correct barycentric weights of the triangle's three vertices.
+    """
+
+    depth: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.face >= 0
+
+
+def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics, *, orthographic: bool = False) -> Raster:
+    """Rasterize ``vertices`` : (n, 3) camera frame, ``faces`` : (m, 3) int.
+
+    ``orthographic``: project along z with ``fx``/``fy`` in pixels per mm (shadow maps);
+    depth then interpolates linearly.
+    """
+    h, w = k.height, k.width
+    depth = np.full(h * w, np.inf)
+    face_of = np.full(h * w, -1, dtype=np.int64)
+    bary = np.zeros((h * w, 3))
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return Raster(depth.reshape(h, w), face_of.reshape(h, w), bary.reshape(h, w, 3))
+
+    tri = v[f]  # (m, 3, 3)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    if orthographic:
+        facing = normal[:, 2] < 0
+    else:
+        facing = np.einsum("ij,ij->i", normal, tri[:, 0]) < 0  # same for any vertex of the plane
+    z = tri[:, :, 2]
+    front = z > NEAR_MM
+    whole = facing & front.all(axis=1)
+    ids = np.flatnonzero(whole)
+    tri = tri[ids]
+    # ``sub`` maps a rasterized triangle's barycentrics to its source face's: identity,
+    # except for the pieces of faces clipped at the near plane.
+    sub = np.broadcast_to(np.eye(3), (len(ids), 3, 3))
+    straddle = np.flatnonzero(facing & front.any(axis=1) & ~front.all(axis=1))
+    if len(straddle):
+        ctri, csub, cids = _clip_near(v[f[straddle]], straddle)
+        tri = np.concatenate([tri, ctri])
+        sub = np.concatenate([sub, csub])
+        ids = np.concatenate([ids, cids])
+    z = tri[:, :, 2]
+    w_ = np.ones_like(z) if orthographic else z  # perspective divide
+    px = k.fx * tri[:, :, 0] / w_ + k.cx  # (m, 3) continuous pixel coords
+    py = k.fy * tri[:, :, 1] / w_ + k.cy
+    x0 = np.clip(np.floor(px.min(axis=1) - 0.5), 0, w).astype(np.int64)
+    x1 = np.clip(np.ceil(px.max(axis=1) - 0.5), -1, w - 1).astype(np.int64)
+    y0 = np.clip(np.floor(py.min(axis=1) - 0.5), 0, h).astype(np.int64)
+    y1 = np.clip(np.ceil(py.max(axis=1) - 0.5), -1, h - 1).astype(np.int64)
+    bw, bh = x1 - x0 + 1, y1 - y0 + 1
+    ok = (bw > 0) & (bh > 0)
+    area = (px[:, 1] - px[:, 0]) * (py[:, 2] - py[:, 0]) - (px[:, 2] - px[:, 0]) * (py[:, 1] - py[:, 0])
+    ok &= np.abs(area) > 1e-12
+    sel = np.flatnonzero(ok)
+    counts = (bw * bh)[sel]
+
+    # Batches of whole triangles, each under BATCH_PAIRS candidate pixels.
+    cum = np.cumsum(counts)
+    start = 0
+    while start < len(sel):
+        done = int(cum[start - 1]) if start else 0
+        stop = max(start + 1, int(np.searchsorted(cum, done + BATCH_PAIRS, side="right")))
+        t, c = sel[start:stop], counts[start:stop]
+        start = stop
+        owner = np.repeat(np.arange(len(t)), c)
+        local = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+        ti = t[owner]
+        qx = x0[ti] + local % bw[ti]
+        qy = y0[ti] + local // bw[ti]
+        sx, sy = qx + 0.5, qy + 0.5
+        ax, ay = px[ti], py[ti]
+        # Barycentrics from edge functions, normalised by the signed area.
+        l0 = ((ax[:, 1] - sx) * (ay[:, 2] - sy) - (ax[:, 2] - sx) * (ay[:, 1] - sy)) / area[ti]
+        l1 = ((ax[:, 2] - sx) * (ay[:, 0] - sy) - (ax[:, 0] - sx) * (ay[:, 2] - sy)) / area[ti]
+        l2 = 1.0 - l0 - l1
+        inside = (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+        if not inside.any():
+            continue
+        ti, l0, l1, l2 = ti[inside], l0[inside], l1[inside], l2[inside]
+        pix = qy[inside] * w + qx[inside]
+        zt = z[ti]
+        if orthographic:
+            d = l0 * zt[:, 0] + l1 * zt[:, 1] + l2 * zt[:, 2]
+        else:
+            d = 1.0 / (l0 / zt[:, 0] + l1 / zt[:, 1] + l2 / zt[:, 2])
+        # Nearest per pixel: sort by (pixel, depth), keep the first of each pixel, then
+        # merge with what earlier batches left.
+        order = np.lexsort((d, pix))
+        pix, d = pix[order], d[order]
+        first = np.concatenate([[True], pix[1:] != pix[:-1]])
+        pix, d = pix[first], d[first]
+        win = d < depth[pix]
+        pix, d = pix[win], d[win]
+        o = order[first][win]
+        depth[pix] = d
+        face_of[pix] = ids[ti[o]]
+        if orthographic:
+            lam = np.column_stack([l0[o], l1[o], l2[o]])
+        else:
+            lam = np.column_stack([l0[o] / zt[o, 0], l1[o] / zt[o, 1], l2[o] / zt[o, 2]]) * d[:, None]
+        bary[pix] = np.einsum("pk,pkj->pj", lam, sub[ti[o]])
+    return Raster(depth.reshape(h, w), face_of.reshape(h, w), bary.reshape(h, w, 3))
+
+
+def _clip_near(tris: np.ndarray, face_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clip triangles that cross the near plane; the pieces keep their source face.
+
+    Returns the pieces (k, 3, 3), each piece's vertices as barycentric weights of its
+    source triangle (k, 3, 3), and the source face ids (k,). Few triangles cross (large
+    floor and wall quads), so a plain loop is fine here.
+    """
+    out_tri, out_sub, out_ids = [], [], []
+    eye = np.eye(3)
+    for t, fid in zip(tris, face_ids):
+        poly = [(t[i], eye[i]) for i in range(3)]
+        clipped = []
+        for i in range(3):
+            (p, bp), (q, bq) = poly[i], poly[(i + 1) % 3]
+            p_in, q_in = p[2] > NEAR_MM, q[2] > NEAR_MM
+            if p_in:
+                clipped.append((p, bp))
+            if p_in != q_in:
+                a = (NEAR_MM - p[2]) / (q[2] - p[2])
+                clipped.append((p + a * (q - p), bp + a * (bq - bp)))
+        for j in range(1, len(clipped) - 1):  # fan: 1 or 2 triangles
+            piece = [clipped[0], clipped[j], clipped[j + 1]]
+            out_tri.append(np.array([x[0] for x in piece]))
+            out_sub.append(np.array([x[1] for x in piece]))
+            out_ids.append(fid)
+    if not out_tri:
+        return np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), np.zeros(0, dtype=np.int64)
+    return np.array(out_tri), np.array(out_sub), np.array(out_ids, dtype=np.int64)

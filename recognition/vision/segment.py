@@ -1,0 +1,241 @@
+"""Photo -> part instance masks: GeoNet stage 1, grouping, then stage 2 refinement.
+
+The product is a :class:`~recognition.masks.MaskSet` in the same convention as the masks a
+user gives to ``autosweep run --masks``, so everything after this point is the same path.
+Each instance keeps its confidence (``Segmentation.scores``).
+
+Layer rules of the convention are enforced on the way out: bodies do not overlap (a pixel
+claimed by two goes to the more probable), and a profile's pixels belong to the body it
+overlaps most (a body mask includes its visible profile).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from autosweep_cad.errors import NothingFoundError
+from recognition.masks import SPECK_FRACTION, Instance, MaskClass, MaskSet
+
+__all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
+
+#: Masks are refined at most at this longer side and scaled up to the photo beyond it
+#: (stage 1 sees 256 px; the modeling stage works at 512 px).
+MAX_MASK_SIDE = 512
+#: Instances less confident than this are dropped. Chosen on the validation scenes
+#: (`python bench/calibrate_score.py`), never on real photos.
+MIN_SCORE = 0.1
+#: Pass 2 runs when the object's box (grown by ZOOM_MARGIN on each side) is below this
+#: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it.
+ZOOM_BELOW = 0.7
+ZOOM_MARGIN = 0.15
+MIN_ZOOM_SHARE = 0.25
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    masks: MaskSet
+    #: instance name -> confidence in [0, 1]
+    scores: dict[str, float]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def _resize_to(image: np.ndarray, side: int) -> tuple[np.ndarray, float]:
+    import cv2
+
+    h, w = image.shape[:2]
+    s = side / max(h, w)
+    if abs(s - 1) < 1e-9:
+        return image, 1.0
+    return cv2.resize(
+        image, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
+    ), s
+
+
+class Segmenter:
+    """GeoNet with its refinement, loaded once and called per photo.
+
+    ``geonet`` / ``refine``: checkpoint paths (default: the shipped weights, checked
+    against their checksums); ``refine=False`` skips stage 2.
+    """
+
+    def __init__(
+        self,
+        geonet: Path | None = None,
+        refine: Path | Literal[False] | None = None,
+        *,
+        threads: int | None = None,
+        min_score: float = MIN_SCORE,
+    ):
+        import torch
+
+        from recognition.vision.geonet import FORMAT as GEONET_FORMAT
+        from recognition.vision.geonet import GeoNet, GeoNetConfig
+        from recognition.vision.refine import FORMAT as REFINE_FORMAT
+        from recognition.vision.refine import RefineConfig, RefineNet
+        from recognition.vision.weights import load_checkpoint, shipped
+
+        if threads:
+            torch.set_num_threads(threads)
+        self.min_score = min_score
+        data = load_checkpoint(geonet or shipped("geonet.pt"), GEONET_FORMAT)
+        self.net = GeoNet(GeoNetConfig.from_dict(data["config"]))
+        self.net.load_state_dict(data["state_dict"])
+        self.net.eval()
+        self.refiner = None
+        if refine is not False:
+            data = load_checkpoint(refine or shipped("refine.pt"), REFINE_FORMAT)
+            self.refiner = RefineNet(RefineConfig.from_dict(data["config"]))
+            self.refiner.load_state_dict(data["state_dict"])
+            self.refiner.eval()
+
+    def heads(self, image: np.ndarray):
+        """Stage 1 on a photo (H, W, 3) uint8: the head logits at the network's size
+        (longer side ``input_size``)."""
+        import torch
+
+        side = self.net.cfg.input_size
+        small, _ = _resize_to(image, side)
+        h, w = small.shape[:2]
+        # Pad to a multiple of 32 with mid gray (what the network saw least of: no edges).
+        ph, pw = -(-h // 32) * 32, -(-w // 32) * 32
+        pad = np.full((ph, pw, 3), 128, np.uint8)
+        pad[:h, :w] = small
+        x = torch.from_numpy(pad).permute(2, 0, 1)[None].float() / 255
+        with torch.no_grad():
+            out = self.net(x)
+        return {k: v[..., :h, :w] for k, v in out.items()}
+
+    def _zoom_box(self, out: dict, shape: tuple[int, int]) -> tuple[int, int, int] | None:
+        """Square box (x0, y0, side) in photo pixels around what pass 1 found, when the
+        object is small enough in the frame that a second look at it gains resolution."""
+        import torch
+
+        fg = (torch.softmax(out["body"][0], 0)[1:].sum(0) >= 0.5).numpy()
+        ys, xs = np.nonzero(fg)
+        if len(xs) < 8:
+            return None
+        nh, nw = fg.shape
+        h, w = shape
+        sy, sx = h / nh, w / nw
+        x0, x1 = xs.min() * sx, (xs.max() + 1) * sx
+        y0, y1 = ys.min() * sy, (ys.max() + 1) * sy
+        side = max(x1 - x0, y1 - y0) * (1 + 2 * ZOOM_MARGIN)
+        if side >= ZOOM_BELOW * max(h, w):
+            return None
+        side = max(side, MIN_ZOOM_SHARE * max(h, w))
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        return int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side))
+
+    def __call__(self, image: np.ndarray) -> Segmentation:
+        import cv2
+
+        from recognition.vision.instances import heads_to_instances
+        from recognition.vision.refine import image_maps, refine_mask
+
+        t0 = time.perf_counter()
+        h, w = image.shape[:2]
+        out = self.heads(image)
+        # Pass 2: a small object is looked at again, cropped and enlarged to the
+        # network's full input (what a detector's second stage does with its boxes).
+        box = self._zoom_box(out, (h, w))
+        if box is not None:
+            x0, y0, side = box
+            m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
+            crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
+            out = self.heads(crop)
+        found = heads_to_instances(out)
+        t1 = time.perf_counter()
+        work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
+        wh, ww = work.shape[:2]
+        maps = image_maps(work) if self.refiner is not None else None
+        if box is not None:
+            # From the crop's network grid to the working image.
+            gh, gw = found[0][3].shape if found else (1, 1)
+            # (pixel centres: x_work + 0.5 = ws * (x0 + (u + 0.5) * side / gw))
+            sx, sy = side * ws / gw, side * ws / gh
+            to_work = np.array([[sx, 0, x0 * ws + 0.5 * sx - 0.5], [0, sy, y0 * ws + 0.5 * sy - 0.5]], np.float32)
+        probs = []
+        for cls, _mask, score, prob in found:
+            if score < self.min_score:
+                continue
+            if box is None:
+                p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)
+            else:
+                p = cv2.warpAffine(
+                    prob, to_work, (ww, wh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+                )
+            if self.refiner is not None:
+                assert maps is not None  # made whenever there is a refiner
+                p = refine_mask(self.refiner, p, maps)
+            probs.append((cls, score, p))
+        t2 = time.perf_counter()
+        masks, scores = _finish(probs, (wh, ww), (h, w))
+        t3 = time.perf_counter()
+        if not any(i.cls.is_body for i in masks.instances):
+            raise NothingFoundError("photo", "no part found")
+        return Segmentation(masks, scores, {"segment": t1 - t0, "refine": t2 - t1, "masks": t3 - t2})
+
+
+def _finish(
+    probs: list[tuple[MaskClass, float, np.ndarray]], work_shape: tuple[int, int], shape: tuple[int, int]
+) -> tuple[MaskSet, dict[str, float]]:
+    """Apply the layer rules, scale to the photo, number the instances."""
+    import cv2
+
+    min_area = max(12, SPECK_FRACTION * work_shape[0] * work_shape[1])
+    bodies = [(c, s, p) for c, s, p in probs if c.is_body]
+    profiles = [(c, s, p) for c, s, p in probs if not c.is_body]
+    body_masks = []
+    if bodies:
+        stack = np.stack([p for _, _, p in bodies])
+        owner = stack.argmax(0)
+        inside = stack.max(0) >= 0.5
+        body_masks = [inside & (owner == k) for k in range(len(bodies))]
+    prof_masks = []
+    for c, s, p in profiles:
+        m = p >= 0.5
+        if m.sum() < min_area:
+            continue
+        if body_masks:
+            k = int(np.argmax([(m & b).sum() for b in body_masks]))
+            body_masks[k] |= m
+            # A profile that another body's pixels cover is not visible there.
+            for j, b in enumerate(body_masks):
+                if j != k:
+                    b &= ~m
+        prof_masks.append((c, s, m))
+    out: list[tuple[MaskClass, float, np.ndarray]] = [
+        (c, s, m) for (c, s, _), m in zip(bodies, body_masks, strict=True) if m.sum() >= min_area
+    ]
+    out += prof_masks
+    instances: list[Instance] = []
+    scores: dict[str, float] = {}
+    counters: dict[MaskClass, int] = {}
+    h, w = shape
+    for c, s, m in out:
+        if m.shape != (h, w):
+            m = cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
+        m = _largest_region(m)
+        k = counters.get(c, 0)
+        counters[c] = k + 1
+        inst = Instance(c, k, m, "geonet")
+        instances.append(inst)
+        scores[inst.name] = round(float(s), 4)
+    return MaskSet(width=w, height=h, instances=tuple(instances)), scores
+
+
+def _largest_region(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected piece of a mask. The convention wants one region per
+    instance; a predicted instance in pieces is either occluded or has stray pixels, and
+    the modeling stage fits the main piece in both cases."""
+    import cv2
+
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return mask
+    return comp == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))

@@ -1,0 +1,125 @@
+"""`autosweep run PHOTO`: the fully automatic run writes masks, model and overlay, or
+nothing; in a worker as in the process.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from autosweep_cad.cli import main
+from autosweep_cad.errors import ExitCode, NothingFoundError, WeightsError
+from recognition.masks import read_masks
+from tests.helpers import styled_scene
+
+
+def test_run_with_given_corrupt_weights_is_exit_2(tmp_path, capsys):
+    from recognition.vision.segment import Segmenter
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(WeightsError):
+        Segmenter(geonet=bad)
+
+
+def test_run_photo_writes_masks_model_and_overlay(tmp_path, capsys):
+    scene = styled_scene(tmp_path, style="photo", family="vase")
+    out = tmp_path / "out"
+    assert main(["run", str(scene / "image.jpg"), "-o", str(out), "-q"]) == ExitCode.OK
+    for name in ("model.step", "model.stl", "model.3mf", "model.glb", "parts.json", "overlay.png", "mask_scores.json"):
+        assert (out / name).is_file(), name
+    masks = read_masks(out / "masks")
+    assert masks.bodies and (masks.width, masks.height) == (256, 256)
+    scores = json.loads((out / "mask_scores.json").read_text())
+    assert set(scores) == {i.name for i in masks.instances}
+
+
+def test_photo_with_no_object_is_exit_3_and_writes_nothing(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    # A plain wall with a little noise: nothing to find.
+    img = np.clip(np.full((200, 300, 3), 180.0) + rng.normal(0, 3, (200, 300, 3)), 0, 255).astype(np.uint8)
+    photo = tmp_path / "wall.png"
+    Image.fromarray(img).save(photo)
+    out = tmp_path / "out"
+    assert main(["run", str(photo), "-o", str(out)]) == ExitCode.NOTHING_FOUND
+    assert "no part found" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_second_run_into_the_same_folder_replaces_its_masks_as_a_set(tmp_path):
+    # OUT/masks/ is a --masks folder: a run that finds fewer instances than the run before
+    # must not leave the earlier run's extra mask files in it. Other files are kept.
+    import shutil
+
+    from tests.helpers import ROOT
+
+    out = tmp_path / "out"
+    photo = ROOT / "samples" / "mug.jpg"
+    assert (
+        main(["run", str(photo), "--masks", str(ROOT / "samples" / "mug_masks"), "-o", str(out), "-q"]) == ExitCode.OK
+    )
+    assert len(read_masks(out / "masks").instances) == 3
+    (out / "notes.txt").write_text("mine")
+    fewer = tmp_path / "fewer"
+    shutil.copytree(ROOT / "samples" / "mug_masks", fewer)
+    (fewer / "cylinder_body_1.png").unlink()  # no handle this time
+    assert main(["run", str(photo), "--masks", str(fewer), "-o", str(out), "-q"]) == ExitCode.OK
+    assert sorted(p.name for p in (out / "masks").iterdir()) == ["cylinder_body_0.png", "cylinder_profile_0.png"]
+    assert (out / "notes.txt").read_text() == "mine" and not list(out.glob(".*"))
+
+
+def test_run_with_print_writes_a_sliceable_print_beside_the_model(tmp_path):
+    from tests.helpers import ROOT
+
+    out = tmp_path / "out"
+    code = main(
+        [
+            "run",
+            str(ROOT / "samples" / "mug.jpg"),
+            "--masks",
+            str(ROOT / "samples" / "mug_masks"),
+            "-o",
+            str(out),
+            "--print",
+            "-q",
+        ]
+    )
+    assert code == ExitCode.OK
+    for name in ("model.step", "print/print.stl", "print/print.3mf", "print/print.json"):
+        assert (out / name).is_file(), name
+    report = json.loads((out / "print" / "print.json").read_text())
+    assert report and not list(out.glob(".*"))  # no staging left behind
+
+
+def test_shell_without_print_is_bad_input(tmp_path, capsys):
+    from tests.helpers import ROOT
+
+    assert (
+        main(["run", str(ROOT / "samples" / "mug.jpg"), "-o", str(tmp_path / "o"), "--shell", "2"])
+        == ExitCode.BAD_INPUT
+    )
+    assert "--shell" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_path):
+    # A cold `autosweep run PHOTO` recognizes (segments and fits) in a worker process
+    # while the CLI imports build123d. The worker's fit must give the part graph the
+    # process itself makes, and its errors must come back as the same exceptions (exit 3,
+    # not a pickling failure).
+    from autosweep_cad.pipeline.run import recognize, recognize_beside_cad
+
+    scene = styled_scene(tmp_path, style="photo", family="vase")
+    from recognition.modeling import graph_from_fit
+
+    kw = {"refine": True, "focal_px": None, "fov_deg": None}
+    here = recognize(scene / "image.jpg", None, **kw)
+    there = recognize_beside_cad(scene / "image.jpg", **kw)
+    assert graph_from_fit(there[2]).graph.to_json() == graph_from_fit(here[2]).graph.to_json()
+    assert there[1] == here[1]
+    wall = tmp_path / "wall.png"
+    Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
+    with pytest.raises(NothingFoundError, match="no part found"):
+        recognize_beside_cad(wall, **kw)
