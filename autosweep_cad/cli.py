@@ -171,6 +171,12 @@ def _add_run_options(p: argparse.ArgumentParser, *, every_photo: bool) -> None:
     p.add_argument(
         "--size", type=float, default=100.0, metavar="MM", help=f"largest dimension of {size_help} in mm (default 100)"
     )
+    p.add_argument(
+        "--min-confidence",
+        type=float,
+        metavar="C",
+        help="drop parts whose confidence (0..1, in parts.json) is below C; no part left ends with exit 3",
+    )
 
 
 def _add_run(sub) -> None:
@@ -178,7 +184,7 @@ def _add_run(sub) -> None:
         "run",
         help="photo (+ part masks) -> part graph -> CAD (fully automatic without --masks)",
         description="Recover every part of the object in PHOTO and write model.step, model.stl, "
-        "model.3mf, model.glb, parts.json, overlay.png and masks/. Without --masks the part masks are "
+        "model.3mf, model.glb, parts.json (with each part's confidence), overlay.png, preview.png and masks/. Without --masks the part masks are "
         "predicted by the shipped GeoNet; with --masks the network is skipped.",
         epilog="examples:\n  autosweep run samples/mug.jpg -o out/mug\n  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
         "  autosweep run photo.jpg --masks labels.json --fov 45 -o out/photo --size 120\n",
@@ -343,8 +349,11 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
+    from functools import partial
+
     from autosweep_cad.files.export import Format, write_outputs
     from autosweep_cad.graph import load_graph
+    from autosweep_cad.pipeline.preview import write_preview
     from autosweep_cad.solids.build import build_model
     from autosweep_cad.staging import check_output_dir
 
@@ -353,7 +362,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     model = build_model(graph)
     t1 = time.perf_counter()
-    written = write_outputs(model, args.out, args.formats or list(Format))
+    # preview.png comes with the full set; a --formats subset gets only the files it names.
+    preview = None if args.formats else partial(write_preview, model.graph, from_camera=False)
+    written = write_outputs(model, args.out, args.formats or list(Format), extra=preview)
     t2 = time.perf_counter()
     _say(args, f"built {len(model.parts)} part(s) of '{graph.name}' in {t1 - t0:.2f} s, exported in {t2 - t1:.2f} s")
     for path in written:
@@ -395,9 +406,12 @@ def _edit_usages() -> tuple[str, ...]:
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
+    from functools import partial
+
     from autosweep_cad.edit import edit_graph
     from autosweep_cad.files.export import Format, write_outputs
     from autosweep_cad.graph import load_graph
+    from autosweep_cad.pipeline.preview import write_preview
     from autosweep_cad.solids.build import build_model
     from autosweep_cad.staging import check_output_dir
 
@@ -407,7 +421,8 @@ def cmd_edit(args: argparse.Namespace) -> int:
         raise BadInputError("edit", "no edits given (use --set PATH=VALUE or --op OP)")
     edited = edit_graph(graph, args.edits)
     model = build_model(edited)
-    written = write_outputs(model, args.out, args.formats or list(Format))
+    preview = None if args.formats else partial(write_preview, model.graph, from_camera=False)  # as in cmd_build
+    written = write_outputs(model, args.out, args.formats or list(Format), extra=preview)
     _say(args, f"{len(args.edits)} edit(s) applied to '{graph.name}', {len(model.parts)} part(s) built")
     for path in written:
         _say(args, f"  {path}")
@@ -443,6 +458,8 @@ def _check_run_options(args: argparse.Namespace) -> None:
         raise BadInputError("--focal-px", f"must be > 0 (got {args.focal_px})")
     if args.fov is not None and not 1 <= args.fov <= 170:
         raise BadInputError("--fov", f"must be within 1..170 degrees (got {args.fov})")
+    if args.min_confidence is not None and not 0 <= args.min_confidence <= 1:
+        raise BadInputError("--min-confidence", f"must be a confidence within 0..1 (got {args.min_confidence})")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -466,6 +483,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             refine=args.refine,
             print_options=print_options,
             overlap_imports=True,
+            min_confidence=args.min_confidence,
         )
     else:
         report = run_with_masks(
@@ -476,13 +494,15 @@ def cmd_run(args: argparse.Namespace) -> int:
             fov_deg=args.fov,
             size_mm=args.size,
             print_options=print_options,
+            min_confidence=args.min_confidence,
         )
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
     _say(
         args,
-        f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (focal {report.focal_px:.0f} px, {report.focal_from}; {stages})",
+        f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (confidence {report.graph.confidence:.2f}; "
+        f"focal {report.focal_px:.0f} px, {report.focal_from}; {stages})",
     )
     return ExitCode.OK
 
@@ -551,7 +571,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         masks_root=args.masks_root,
         resume=args.resume,
-        options=RunOptions(focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size),
+        options=RunOptions(
+            focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, min_confidence=args.min_confidence
+        ),
         progress=not args.quiet,
         debug=args.debug,
     )

@@ -7,6 +7,11 @@ output and never replaces an earlier good file with a broken one. Files already 
 target folder that the command does not write are left alone, except in the subfolders
 named as ``whole``: those hold one set (a run's ``masks/``), which a new run's set
 replaces entirely, so no stale member of an earlier set is read as part of the new one.
+
+What lands gets the modes a plain ``mkdir`` and ``open`` would give under the current
+umask (folders ``0o777 & ~umask``, files ``0o666 & ~umask``), not the private ``0o700`` /
+``0o600`` of the temporary folders and files it is staged in; the modes are set before
+the rename, so the output never appears with other modes.
 """
 
 from __future__ import annotations
@@ -30,11 +35,39 @@ def _existing_ancestor(path: Path) -> Path:
     return path
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it where the system allows (Linux)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)  # no way to read it but to set it: set it back at once
+    os.umask(mask)
+    return mask
+
+
+def _plain_modes(root: Path) -> None:
+    """Give ``root`` and everything in it the modes of a plain mkdir/open (see above)."""
+    mask = _umask()
+    dir_mode, file_mode = 0o777 & ~mask, 0o666 & ~mask
+    for path in root.rglob("*"):
+        if path.is_symlink():
+            continue  # chmod would follow the link
+        if path.is_dir():
+            os.chmod(path, dir_mode)
+        elif path.is_file():
+            os.chmod(path, file_mode)
+    os.chmod(root, dir_mode)
+
+
 def write_bytes_atomic(path: Path, data: bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0o600
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -74,6 +107,7 @@ def staged_dir(out: Path, *, whole: tuple[str, ...] = ()) -> Iterator[Path]:
         raise BadInputError(str(out), f"cannot write into {base} ({err.strerror or err})") from err
     try:
         yield stage
+        _plain_modes(stage)  # mkdtemp made it 0o700
         out.parent.mkdir(parents=True, exist_ok=True)
         if not out.exists():
             os.rename(stage, out)

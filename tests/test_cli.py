@@ -46,6 +46,7 @@ def test_build_writes_every_file(tmp_path, capsys):
         "model_build123d.py",
         "model_cadquery.py",
         "parts.json",
+        "preview.png",
     ]
     assert "built 2 part(s)" in out
     assert [p.name for p in tmp_path.iterdir()] == ["mug"], "no staging folder left behind"

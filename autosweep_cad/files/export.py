@@ -20,7 +20,7 @@ from __future__ import annotations
 import io
 import struct
 import zipfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from enum import Enum
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
@@ -109,15 +109,26 @@ _RELS = """<?xml version="1.0" encoding="UTF-8"?>
 _PRUSA_NS = "http://schemas.slic3r.org/3mf/2017/06"
 
 
-def write_3mf(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None], path: Path, *, title: str) -> None:
-    """One printable 3MF object whose volumes are the named parts.
+def write_3mf(
+    meshes: Sequence[tuple[str, TriMesh]],
+    colors: Sequence[str | None],
+    path: Path,
+    *,
+    title: str,
+    objects: Sequence[tuple[str, Sequence[int]]] | None = None,
+) -> None:
+    """3MF printable objects whose volumes are the named parts.
 
-    Slicers drop separate 3MF objects onto the bed one by one, so the parts go into one
-    mesh object. Their names survive twice: as the core spec's base materials (one per
-    part, with its colour, assigned per triangle; any 3MF reader sees them) and as
-    PrusaSlicer's volume table (``Metadata/Slic3r_PE_model.config``), which PrusaSlicer,
-    OrcaSlicer and Bambu Studio read as named parts of one object.
+    Slicers drop separate 3MF objects onto the bed one by one, so parts that must keep
+    their placement go into one mesh object: by default every mesh, in one object named
+    ``title``. ``objects`` (object name, indices into ``meshes``) splits them into several
+    objects instead, for pieces that do not touch and are each to lie on the bed. The
+    names survive twice: as the core spec's base materials (one per part, with its
+    colour, assigned per triangle; any 3MF reader sees them) and as PrusaSlicer's volume
+    table (``Metadata/Slic3r_PE_model.config``), which PrusaSlicer, OrcaSlicer and Bambu
+    Studio read as named parts of an object.
     """
+    groups = [(title, list(range(len(meshes))))] if objects is None else [(n, list(ks)) for n, ks in objects]
     out = io.StringIO()
     out.write('<?xml version="1.0" encoding="UTF-8"?>\n')
     out.write(
@@ -129,31 +140,38 @@ def write_3mf(meshes: Sequence[tuple[str, TriMesh]], colors: Sequence[str | None
     out.write('<metadata name="Application">autosweep-cad</metadata>\n<resources>\n<basematerials id="1">\n')
     for (name, _), color in zip(meshes, colors):
         out.write(f'<base name={quoteattr(name)} displaycolor="{(color or DEFAULT_GREY).upper()}FF"/>\n')
-    out.write(f'</basematerials>\n<object id="2" type="model" name={quoteattr(title)}><mesh><vertices>\n')
-    for _, mesh in meshes:
-        out.writelines(f'<vertex x="{x:.6f}" y="{y:.6f}" z="{z:.6f}"/>\n' for x, y, z in mesh.vertices.tolist())
-    out.write("</vertices><triangles>\n")
-    config = [
-        '<?xml version="1.0" encoding="UTF-8"?>\n<config>\n<object id="2" instances_count="1">\n',
-        f'<metadata type="object" key="name" value={quoteattr(title)}/>\n',
-    ]
-    vertex_offset = triangle_offset = 0
-    for k, (name, mesh) in enumerate(meshes):
-        out.writelines(
-            f'<triangle v1="{a}" v2="{b}" v3="{c}" pid="1" p1="{k}"/>\n'
-            for a, b, c in (mesh.faces + vertex_offset).tolist()
-        )
-        last = triangle_offset + len(mesh.faces) - 1
-        config.append(
-            f'<volume firstid="{triangle_offset}" lastid="{last}">\n'
-            f'<metadata type="volume" key="name" value={quoteattr(name)}/>\n'
-            '<metadata type="volume" key="volume_type" value="ModelPart"/>\n</volume>\n'
-        )
-        vertex_offset += len(mesh.vertices)
-        triangle_offset += len(mesh.faces)
-    out.write("</triangles></mesh></object>\n</resources>\n")
-    out.write('<build><item objectid="2"/></build>\n</model>\n')
-    config.append("</object>\n</config>\n")
+    out.write("</basematerials>\n")
+    config = ['<?xml version="1.0" encoding="UTF-8"?>\n<config>\n']
+    for object_id, (object_name, members) in enumerate(groups, start=2):
+        out.write(f'<object id="{object_id}" type="model" name={quoteattr(object_name)}><mesh><vertices>\n')
+        for k in members:
+            out.writelines(
+                f'<vertex x="{x:.6f}" y="{y:.6f}" z="{z:.6f}"/>\n' for x, y, z in meshes[k][1].vertices.tolist()
+            )
+        out.write("</vertices><triangles>\n")
+        config.append(f'<object id="{object_id}" instances_count="1">\n')
+        config.append(f'<metadata type="object" key="name" value={quoteattr(object_name)}/>\n')
+        vertex_offset = triangle_offset = 0
+        for k in members:
+            name, mesh = meshes[k]
+            out.writelines(
+                f'<triangle v1="{a}" v2="{b}" v3="{c}" pid="1" p1="{k}"/>\n'
+                for a, b, c in (mesh.faces + vertex_offset).tolist()
+            )
+            last = triangle_offset + len(mesh.faces) - 1
+            config.append(
+                f'<volume firstid="{triangle_offset}" lastid="{last}">\n'
+                f'<metadata type="volume" key="name" value={quoteattr(name)}/>\n'
+                '<metadata type="volume" key="volume_type" value="ModelPart"/>\n</volume>\n'
+            )
+            vertex_offset += len(mesh.vertices)
+            triangle_offset += len(mesh.faces)
+        out.write("</triangles></mesh></object>\n")
+        config.append("</object>\n")
+    out.write("</resources>\n<build>")
+    out.writelines(f'<item objectid="{object_id}"/>' for object_id in range(2, 2 + len(groups)))
+    out.write("</build>\n</model>\n")
+    config.append("</config>\n")
     try:
         with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("[Content_Types].xml", _CONTENT_TYPES)
@@ -241,8 +259,21 @@ def write_into(
     return names
 
 
-def write_outputs(model: Model, out_dir: Path, formats: Iterable[Format] = tuple(Format)) -> list[Path]:
-    """Write the chosen files into ``out_dir`` atomically; returns their final paths."""
+def write_outputs(
+    model: Model,
+    out_dir: Path,
+    formats: Iterable[Format] = tuple(Format),
+    *,
+    extra: Callable[[Path], list[str]] | None = None,
+) -> list[Path]:
+    """Write the chosen files into ``out_dir`` atomically; returns their final paths.
+
+    ``extra`` : called with the staging folder after the model's files are written, it
+    writes more files into it (the CLI's ``preview.png``) and returns their names; they
+    land with the rest, or, when it raises, nothing does.
+    """
     with staged_dir(Path(out_dir)) as stage:
         names = write_into(model, stage, formats)
+        if extra is not None:
+            names.extend(extra(stage))
     return [Path(out_dir) / n for n in names]

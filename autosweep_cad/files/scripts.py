@@ -263,7 +263,7 @@ def make_assembly():
 if __name__ == "__main__":
     out = sys.argv[1] if len(sys.argv) > 1 else "{default_out}"
     assy = make_assembly()
-    assy.save(out, exportType="STEP")
+    assy.export(out, exportType="STEP")  # Assembly.save is deprecated (FutureWarning)
     for name, p in PARTS.items():
         print(f"{{name}}: {{make_part(name, p).Volume():.6g}} mm^3")
     print(f"wrote {{out}}")

@@ -53,7 +53,10 @@ def axis_edge(part: Part) -> Any:
 
     pts = [gp_Pnt(*(float(c) for c in p)) for p in part.trajectory.points]
     if part.trajectory.curve is CurveKind.LINE or len(pts) == 2:
-        return BRepBuilderAPI_MakeEdge(pts[0], pts[-1]).Edge()
+        line = BRepBuilderAPI_MakeEdge(pts[0], pts[-1])
+        if not line.IsDone():
+            raise SweepError(f"{part.name}.trajectory", "no line between its end points (they are too close)")
+        return line.Edge()
     try:
         arr = TColgp_HArray1OfPnt(1, len(pts))
         for i, p in enumerate(pts):

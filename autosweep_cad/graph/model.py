@@ -152,9 +152,12 @@ class Part:
     scales: tuple[float, ...]
     parent: str | None = None
     color: str | None = None
+    #: How far recognition trusts this part, 0..1 (set by ``autosweep run``; None for a
+    #: part made by hand). Written only when set.
+    confidence: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "name": self.name,
             "kind": self.kind.value,
             "profile": self.profile.to_dict(),
@@ -163,6 +166,9 @@ class Part:
             "parent": self.parent,
             "color": self.color,
         }
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
+        return out
 
 
 @dataclass(frozen=True)
@@ -174,6 +180,8 @@ class PartGraph:
     name: str = "model"
     units: str = "mm"
     schema: str = field(default=SCHEMA_ID)
+    #: How far recognition trusts the whole model, 0..1 (see :class:`Part`).
+    confidence: float | None = None
 
     def part(self, name: str) -> Part:
         for p in self.parts:
@@ -186,13 +194,16 @@ class PartGraph:
         return tuple(p.name for p in self.parts)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "schema": self.schema,
             "name": self.name,
             "units": self.units,
             "camera": None if self.camera is None else self.camera.to_dict(),
-            "parts": [p.to_dict() for p in self.parts],
         }
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
+        out["parts"] = [p.to_dict() for p in self.parts]
+        return out
 
     def to_json(self) -> str:
         return _dumps(self.to_dict()) + "\n"
@@ -428,6 +439,7 @@ def _graph_from_valid_dict(doc: dict[str, Any]) -> PartGraph:
                 scales=tuple(float(s) for s in pd["scales"]),
                 parent=pd.get("parent"),
                 color=None if pd.get("color") is None else pd["color"].upper(),
+                confidence=None if pd.get("confidence") is None else float(pd["confidence"]),
             )
         )
     cam = doc.get("camera")
@@ -442,7 +454,13 @@ def _graph_from_valid_dict(doc: dict[str, Any]) -> PartGraph:
             cy=float(cam["cy"]),
             world_from_camera=tuple(tuple(float(x) for x in row) for row in cam["world_from_camera"]),  # type: ignore[misc]
         )
-    return PartGraph(parts=tuple(parts), camera=camera, name=doc.get("name", "model"))
+    conf = doc.get("confidence")
+    return PartGraph(
+        parts=tuple(parts),
+        camera=camera,
+        name=doc.get("name", "model"),
+        confidence=None if conf is None else float(conf),
+    )
 
 
 def _check_rules(graph: PartGraph) -> None:
@@ -519,6 +537,8 @@ def _check_trajectory(p: Part, np: Any) -> None:
     size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
     if size <= 0:
         raise PartGraphError(f"{where}.points", "all points coincide: the trajectory has no length")
+    if size < tol.MIN_SIZE_MM:  # the kernel cannot make an edge this short
+        raise PartGraphError(f"{where}.points", f"span {size:.3g} mm, under the {tol.MIN_SIZE_MM} mm floor")
     steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     dup = np.flatnonzero(steps <= tol.DUPLICATE_POINT_REL * size)
     if dup.size:

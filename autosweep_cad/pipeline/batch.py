@@ -52,7 +52,7 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -98,6 +98,11 @@ class RunOptions:
     focal_px: float | None = None
     fov_deg: float | None = None
     size_mm: float = 100.0
+    min_confidence: float | None = None
+
+    def as_kwargs(self) -> dict[str, Any]:
+        """The same-named keyword arguments of ``run_photo`` and ``run_with_masks``."""
+        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -288,29 +293,23 @@ def process_photo(job: PhotoJob, out: str, options: RunOptions, attempt: int = 1
         if job.masks is not None:
             from autosweep_cad.pipeline.run import run_with_masks
 
-            result = run_with_masks(
-                Path(job.photo),
-                Path(job.masks),
-                folder,
-                focal_px=options.focal_px,
-                fov_deg=options.fov_deg,
-                size_mm=options.size_mm,
-            )
+            result = run_with_masks(Path(job.photo), Path(job.masks), folder, **options.as_kwargs())
         else:
             try:
                 from autosweep_cad.pipeline.run import run_photo  # the fully automatic run, once recognition exists
             except ImportError as err:
                 raise BadInputError("", NO_RECOGNITION) from err
-            result = run_photo(
-                Path(job.photo), folder, focal_px=options.focal_px, fov_deg=options.fov_deg, size_mm=options.size_mm
-            )
+            result = run_photo(Path(job.photo), folder, **options.as_kwargs())
         parts = len(result.graph.parts)
         focal = f"focal {result.focal_px:.0f} px {result.focal_from}"
         warns = list(result.warnings)
+        conf = result.graph.confidence
         record.update(
             status=Status.OK.value,
-            message=f"{parts} part(s), {focal}" + (f", {len(warns)} warning(s)" if warns else ""),
+            message=f"{parts} part(s), confidence {conf:.2f}, {focal}"
+            + (f", {len(warns)} warning(s)" if warns else ""),
             parts=parts,
+            confidence=conf,
             warnings=warns,
         )
     except NothingFoundError as err:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import time
 from dataclasses import replace
 from functools import lru_cache
@@ -18,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
+from autosweep_cad.solids.build import Model
 from autosweep_cad.staging import check_output_dir, staged_dir
 from recognition.masks import MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
 from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
@@ -54,9 +57,25 @@ def _focal(
     return exif, "EXIF" if exif is not None else None
 
 
+#: Stems that name no object (``image``, ``photo-2``, ``Screenshot_3``): the folder names it.
+_GENERIC_STEM = re.compile(
+    r"(?:image|photo|img|picture|pic|frame|capture|snapshot|screenshot|untitled|download)[0-9_-]*", re.IGNORECASE
+)
+#: A camera roll's numbered names (``IMG_1234``, ``IMG_20240101_123456``) stay as they are.
+_CAMERA_ROLL = re.compile(r"img[_-]?[0-9]{4}[0-9_-]*", re.IGNORECASE)
+#: The part graph's identifier rule (autosweep_cad/graph/schema: ``#/$defs/identifier``).
+_GRAPH_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+
+
 def _name(photo: Path) -> str:
-    stem = Path(photo).stem
-    return stem if stem.isidentifier() else "model"
+    """The model's name: the photo's stem, or its folder's name when the stem is a generic
+    one and the folder's name is a valid name; ``model`` when the stem is not one."""
+    photo = Path(os.path.abspath(photo))
+    stem = photo.stem
+    if _GENERIC_STEM.fullmatch(stem) and not _CAMERA_ROLL.fullmatch(stem):
+        if _GRAPH_NAME.fullmatch(photo.parent.name):
+            return photo.parent.name
+    return stem if _GRAPH_NAME.fullmatch(stem) else "model"
 
 
 def _fit(image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg) -> tuple[FittedParts, str | None]:
@@ -70,6 +89,47 @@ def _graph(fit: FittedParts, source: str | None, photo: Path, size_mm: float) ->
     return result if source is None else replace(result, focal_from=source)
 
 
+def _trusted(
+    model: Model, masks: MaskSet, sources: dict, scores: dict | None, min_confidence: float | None
+) -> tuple[Model, dict[str, float], list[str]]:
+    """The model with its calibrated confidences in its graph (:mod:`.confidence`), less
+    the parts under ``min_confidence`` and those hanging from them; the part confidences;
+    and the warnings that say what was dropped, or that the model is probably wrong.
+    Raises NothingFoundError (nothing written yet) when no part is left."""
+    from autosweep_cad.pipeline.confidence import LOW_CONFIDENCE, confidence
+
+    graph = model.graph
+    conf = confidence(graph, masks, sources, scores)
+    warnings: list[str] = []
+    if min_confidence is not None:
+        gone: set[str] = set()
+        for p in graph.parts:  # parents come before their children
+            if p.parent in gone:
+                gone.add(p.name)
+                warnings.append(f"{p.name}: dropped (it hangs from {p.parent}, which was dropped)")
+            elif conf.parts.get(p.name, 1.0) < min_confidence:
+                gone.add(p.name)
+                warnings.append(
+                    f"{p.name}: dropped (confidence {conf.parts[p.name]:.2f} below --min-confidence {min_confidence:g})"
+                )
+        if len(gone) == len(graph.parts):
+            best = max(conf.parts.values(), default=0.0)
+            raise NothingFoundError(
+                "--min-confidence", f"no part found at or above {min_confidence:g} (the most trusted has {best:.2f})"
+            )
+        if gone:
+            graph = replace(graph, parts=tuple(p for p in graph.parts if p.name not in gone))
+            conf = confidence(graph, masks, sources, scores)
+    parts = tuple(
+        replace(p, confidence=round(conf.parts[p.name], 4) if p.name in conf.parts else None) for p in graph.parts
+    )
+    graph = replace(graph, parts=parts, confidence=round(conf.model, 4))
+    built = tuple(replace(bp, part=graph.part(bp.name)) for bp in model.parts if bp.name in graph.names)
+    if conf.model < LOW_CONFIDENCE:
+        warnings.append(f"low confidence ({conf.model:.2f}): the model may not match the photo; see overlay.png")
+    return Model(graph=graph, parts=built), conf.parts, warnings
+
+
 def _build_and_write(
     image: np.ndarray,
     mask_set: MaskSet,
@@ -79,21 +139,26 @@ def _build_and_write(
     scores: dict | None,
     seconds: dict,
     print_options=None,
+    min_confidence: float | None = None,
 ) -> ModelingResult:
     from PIL import Image
 
     from autosweep_cad.files.export import write_into
-    from autosweep_cad.pipeline.preview import overlay
-    from autosweep_cad.solids.build import build_model
+    from autosweep_cad.pipeline.preview import overlay, write_preview
+    from autosweep_cad.solids.build import build_what_builds
 
     t2 = time.perf_counter()
-    model = build_model(result.graph)
+    model, dropped = build_what_builds(result.graph)
+    model, confidences, trust = _trusted(model, mask_set, result.sources, scores, min_confidence)
+    result = replace(result, graph=model.graph, warnings=(*result.warnings, *dropped, *trust))
     t3 = time.perf_counter()
     with staged_dir(out, whole=("masks",)) as stage:
         write_into(model, stage, photo=image)  # model.glb textured from the photo
-        Image.fromarray(overlay(image, result.graph, [(i.cls.value, i.mask) for i in mask_set.instances])).save(
+        masks_drawn = [(i.cls.value, i.mask) for i in mask_set.instances]
+        Image.fromarray(overlay(image, result.graph, masks_drawn, confidences=confidences)).save(
             stage / "overlay.png", compress_level=1
         )
+        write_preview(result.graph, stage)  # preview.png: the model from the photo's camera and a 3/4 view
         write_masks(mask_set, stage / "masks")
         if scores is not None:
             # Beside masks/, not in it: masks/ stays a valid --masks folder.
@@ -118,11 +183,13 @@ def run_with_masks(
     fov_deg: float | None = None,
     size_mm: float = 100.0,
     print_options=None,
+    min_confidence: float | None = None,
 ) -> ModelingResult:
     """Photo + masks -> part graph -> CAD files in ``out`` (nothing written on failure).
 
     ``print_options`` (:class:`autosweep_cad.solids.printing.PrintOptions`) also writes the
-    print files of ``autosweep print`` into ``out/print/``. Returns the modeling result,
+    print files of ``autosweep print`` into ``out/print/``. ``min_confidence`` drops the
+    parts whose calibrated confidence is below it (NothingFoundError when none is left). Returns the modeling result,
     its ``seconds`` extended to every stage of the run.
     """
     t0 = time.perf_counter()
@@ -136,7 +203,16 @@ def run_with_masks(
         )
     seconds = {"read": time.perf_counter() - t0}
     result = _graph(*_fit(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg), photo, size_mm)
-    return _build_and_write(image, mask_set, result, out, scores=None, seconds=seconds, print_options=print_options)
+    return _build_and_write(
+        image,
+        mask_set,
+        result,
+        out,
+        scores=None,
+        seconds=seconds,
+        print_options=print_options,
+        min_confidence=min_confidence,
+    )
 
 
 def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg):
@@ -190,6 +266,7 @@ def run_photo(
     refine: bool = True,
     print_options=None,
     overlap_imports: bool = False,
+    min_confidence: float | None = None,
 ) -> ModelingResult:
     """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
 
@@ -208,5 +285,14 @@ def run_photo(
     else:
         masks, scores, fit, source, seconds = recognize(photo, image, **kw)
     result = _graph(fit, source, photo, size_mm)
-    result = _build_and_write(image, masks, result, out, scores=scores, seconds=seconds, print_options=print_options)
+    result = _build_and_write(
+        image,
+        masks,
+        result,
+        out,
+        scores=scores,
+        seconds=seconds,
+        print_options=print_options,
+        min_confidence=min_confidence,
+    )
     return replace(result, warnings=(*masks.warnings, *result.warnings))

@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from autosweep_cad.errors import PartGraphError, SweepError
+from autosweep_cad.errors import NothingFoundError, PartGraphError, SweepError
 from autosweep_cad.graph import Circle, Part, PartGraph, Rectangle
 from autosweep_cad.graph.axis import axis_edge, check_sweep_path, sweep_path
 
@@ -36,6 +36,7 @@ __all__ = [
     "Model",
     "build_model",
     "build_part",
+    "build_what_builds",
     "half_sizes",
     "section_wire",
     "sweep_section",
@@ -191,3 +192,32 @@ def _inside_out(solid: Solid) -> bool:
 def build_model(graph: PartGraph) -> Model:
     """Build every part of ``graph`` (in graph order)."""
     return Model(graph=graph, parts=tuple(BuiltPart(p, build_part(p)) for p in graph.parts))
+
+
+def build_what_builds(graph: PartGraph) -> tuple[Model, list[str]]:
+    """Build the parts that build; drop each part that does not, with the parts hanging
+    from it, and say so (one warning per dropped part).
+
+    For graphs the image side made: a fit that yields an unbuildable part is the fit's
+    failure, not the user's input, and loses that part, not the photo. A graph a user
+    wrote goes through :func:`build_model`, where the same failure is reported. Raises
+    NothingFoundError when no part is left."""
+    from dataclasses import replace
+
+    built: list[BuiltPart] = []
+    gone: set[str] = set()
+    warnings: list[str] = []
+    for p in graph.parts:
+        if p.parent in gone:
+            gone.add(p.name)
+            warnings.append(f"{p.name}: dropped (it hangs from {p.parent}, which was dropped)")
+            continue
+        try:
+            built.append(BuiltPart(p, build_part(p)))
+        except (PartGraphError, SweepError) as err:
+            gone.add(p.name)
+            warnings.append(f"{p.name}: dropped ({err.what})")
+    if not built:
+        raise NothingFoundError("model", "no part could be built: " + "; ".join(warnings))
+    kept = replace(graph, parts=tuple(bp.part for bp in built)) if gone else graph
+    return Model(graph=kept, parts=tuple(built)), warnings

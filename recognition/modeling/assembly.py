@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from autosweep_cad.errors import PartGraphError
+from autosweep_cad.errors import AutosweepError, NothingFoundError, PartGraphError, SweepError
 from autosweep_cad.graph import (
     Camera,
     Circle,
@@ -117,7 +117,7 @@ def place_by_contact(fitted: dict[str, Fitted], unions: dict[str, np.ndarray], k
         todo.remove(g)
 
 
-def _part_names(fitted: list[Fitted]) -> dict[str, str]:
+def part_names(fitted: list[Fitted]) -> dict[str, str]:
     """Mask body name -> part name: ``body_i``, ``box_i``, ``leg_i`` or ``handle_i``."""
     counters: dict[str, int] = {}
     names_of: dict[str, str] = {}
@@ -133,15 +133,22 @@ def _part_names(fitted: list[Fitted]) -> dict[str, str]:
 
 def _validated_dropping(parts: list[Part], cam: Camera, name: str, warnings: list[str]) -> PartGraph:
     """The validated graph. A part the fit left outside the graph's rules (a size below
-    the floor, say) is dropped with its attached parts and a warning; the rest stands."""
+    the floor, say) is dropped with its attached parts and a warning; the rest stands.
+
+    None of this is the user's input: with every part dropped there is nothing found
+    (exit 3), and a rule broken by no part (the fitted camera) is an internal error."""
     while True:
         try:
             return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
         except PartGraphError as err:
             bad = err.where.split(".", 1)[0]
-            if len(parts) < 2 or bad not in {p.name for p in parts}:
-                raise
+            if bad not in {p.name for p in parts}:
+                raise AutosweepError("model", f"the fitted part graph is invalid ({err})") from err
             gone = {bad} | {p.name for p in parts if p.parent == bad}
+            if len(gone) == len(parts):
+                raise NothingFoundError(
+                    "masks", f"no part could be modeled ({', '.join(sorted(gone))} dropped: {err.what})"
+                ) from err
             parts = [p for p in parts if p.name not in gone]
             warnings.append(f"{', '.join(sorted(gone))}: dropped ({err.what})")
 
@@ -180,7 +187,7 @@ def to_graph(
         return (np.atleast_2d(p) * scale - origin_cam) @ basis
 
     parts = []
-    names_of = _part_names(fitted)
+    names_of = part_names(fitted)
     for f in fitted:
         centres = world(f.swept.centres)
         plane_n = f.ref @ basis
@@ -273,7 +280,7 @@ def sweepable(part: Part, centres: np.ndarray) -> Part:
         try:
             check_sweep(p)
             return True
-        except PartGraphError:
+        except (PartGraphError, SweepError):  # SweepError: no spline through the points
             return False
 
     if part.trajectory.curve is CurveKind.LINE or ok(part):

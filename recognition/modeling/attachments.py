@@ -24,6 +24,78 @@ from recognition.modeling.profile_fit import (
 )
 from recognition.modeling.sweep import SweptAxis, mask_run, section_points, sweep_axis
 
+#: A part touches its parent when one of its ends is within this share of the parent's
+#: radius beyond the surface.
+BRIDGE_SLACK = 0.1
+#: A part that touches nowhere (a network's handle mask often misses the thin arms where
+#: it joins) has each end within this many radii of the parent's axis carried in ...
+BRIDGE_REACH = 2.0
+#: ... to this share of the parent's radius, inside the wall, as a drawn handle's end is.
+BRIDGE_INSET = 0.9
+
+
+def _radius_at(parent: Fitted, t: float) -> float:
+    """A cylinder parent's radius (camera-frame units) at ``t`` of its axis length."""
+    c = parent.swept.centres
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    return float(np.interp(t * along[-1], along, parent.swept.sizes))
+
+
+def _end_offsets(parent: Fitted, centres: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
+    """For the first and the last of ``centres``: the foot on the parent's axis, the unit
+    direction out from it, the distance and the parent's radius there."""
+    p0, p1 = parent.swept.centres[0], parent.swept.centres[-1]
+    length = float(np.linalg.norm(p1 - p0))
+    a = (p1 - p0) / length
+    out = []
+    for e in (centres[0], centres[-1]):
+        t = float(np.clip((e - p0) @ a, 0.0, length))
+        foot = p0 + a * t
+        d = float(np.linalg.norm(e - foot))
+        out.append((foot, (e - foot) / max(d, 1e-12), d, _radius_at(parent, t / length)))
+    return out
+
+
+def bridged_to(parent: Fitted, swept: SweptAxis) -> SweptAxis:
+    """A profile-less part that touches its parent nowhere, with each end near the parent
+    carried on, straight and at the end's size, into the parent's wall (paper §5.4: a
+    handle starts from its contact with the built body). A part that touches (a spout
+    leaving a kettle, a handle whose arms were seen) and parents that are not round are
+    left as they are."""
+    if (
+        parent.kind is not PartKind.CYLINDER
+        or np.linalg.norm(parent.swept.centres[-1] - parent.swept.centres[0]) < 1e-12
+    ):
+        return swept
+    ends = _end_offsets(parent, swept.centres)
+    if any(d <= r * (1 + BRIDGE_SLACK) for _, _, d, r in ends):
+        return swept
+    centres, tangents, sizes = swept.centres, swept.tangents, swept.sizes
+    step = float(np.median(np.linalg.norm(np.diff(centres, axis=0), axis=1))) or 1.0
+    for end, (foot, away, dist, r) in zip((0, -1), ends):
+        if dist > BRIDGE_REACH * r:
+            continue
+        e = centres[end]
+        target = foot + away * r * BRIDGE_INSET
+        n = max(2, int(np.ceil(float(np.linalg.norm(e - target)) / step)))
+        bridge = np.linspace(target, e, n + 1)[:-1] if end == 0 else np.linspace(e, target, n + 1)[1:]
+        d = (e - target) if end == 0 else (target - e)
+        tan = np.tile(d / np.linalg.norm(d), (n, 1))
+        size = np.full(n, sizes[end])
+        if end == 0:
+            centres, tangents, sizes = (
+                np.vstack([bridge, centres]),
+                np.vstack([tan, tangents]),
+                np.concatenate([size, sizes]),
+            )
+        else:
+            centres, tangents, sizes = (
+                np.vstack([centres, bridge]),
+                np.vstack([tangents, tan]),
+                np.concatenate([sizes, size]),
+            )
+    return SweptAxis(centres, tangents, sizes)
+
 
 def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     """A profile-less body: its skeleton lifted onto the parent's axis plane."""
@@ -52,7 +124,7 @@ def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     return Fitted(
         body,
         PartKind.CYLINDER,
-        SweptAxis(swept.centres, swept.tangents, sizes),
+        bridged_to(parent, SweptAxis(swept.centres, swept.tangents, sizes)),
         plane_n,
         False,
         None,

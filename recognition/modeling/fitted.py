@@ -31,6 +31,8 @@ class Fitted:
     straight: bool
     profile: Circle3D | Rect3D | None
     parent: str | None = None
+    #: The name of the profile mask the part was fitted from (None: profile-less).
+    profile_mask: str | None = None
 
 
 def silhouette_iou(fitted: list[Fitted], k: Intrinsics, target: np.ndarray) -> float:

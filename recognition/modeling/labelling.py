@@ -148,6 +148,8 @@ def _parents(
 
 def label_instances(masks: MaskSet) -> Labelling:
     bodies, profiles = masks.bodies, masks.profiles
+    if not bodies:  # nothing to cap (the segmenter found profiles alone)
+        return Labelling({}, {}, list(profiles), 0.0)
     near = NEAR_FRACTION * masks.height
     dist = _distance_maps(bodies)
     overlap = _overlaps(profiles)

@@ -28,7 +28,7 @@ from autosweep_cad.graph import (
 )
 from autosweep_cad.graph.camera import Intrinsics
 from recognition.masks import Instance, MaskSet
-from recognition.modeling.assembly import place_by_contact, to_graph
+from recognition.modeling.assembly import part_names, place_by_contact, to_graph
 from recognition.modeling.attachments import NEAR_SHARE, Gaps, fit_handle, fit_leg, legs_on_common_ground
 from recognition.modeling.body import fit_body
 from recognition.modeling.fitted import Fitted
@@ -56,6 +56,17 @@ DEFAULT_SIZE_MM = 100.0
 #: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
 WORK_PX = 512
 
+#: What fitting one part may raise on masks it cannot model: its own BadInputError (a
+#: degenerate ellipse or quadrilateral), and numpy's and scipy's errors on degenerate
+#: geometry (a singular system, residuals that are not finite). One part's failure costs
+#: that part, with a warning that names it, not the photo.
+FIT_FAILURES = (BadInputError, ValueError, ArithmeticError, IndexError)
+
+
+def _failure(err: Exception) -> str:
+    """A fit failure in words: our own errors say what went wrong; others name their type."""
+    return str(err) if isinstance(err, BadInputError) else f"the fit failed ({type(err).__name__}: {err})"
+
 
 @dataclass(frozen=True)
 class ModelingResult:
@@ -65,6 +76,8 @@ class ModelingResult:
     focal_from: str
     warnings: tuple[str, ...]
     seconds: dict = field(default_factory=dict)
+    #: Part name -> the masks it was modeled from: its body's, and its profile's if any.
+    sources: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def focal_estimated(self) -> bool:
@@ -95,8 +108,9 @@ def fit_all(
         union = unions[body.name] = body.mask | prof.mask
         try:
             fitted[body.name] = fit_body(body, prof, union, k, curved.get(body.name), options)
-        except BadInputError as err:  # a degenerate profile: model the body without it
-            warnings.append(f"{err}; {body.name} modeled as a profile-less part")
+            fitted[body.name].profile_mask = prof.name
+        except FIT_FAILURES as err:  # a degenerate profile: model the body without it
+            warnings.append(f"{_failure(err)}; {body.name} modeled as a profile-less part")
     _fit_profileless(masks, labels, k, warnings, curved, options, fitted)
     legs_on_common_ground(fitted, k)
     for name, f in fitted.items():
@@ -126,9 +140,14 @@ def _fit_profileless(
         parent = labels.parent_of.get(body.name)
         if parent is None:
             name, gap = reach.nearest(body, fitted)
-            parent = name if gap <= NEAR_SHARE * masks.height else None
+            near = gap <= NEAR_SHARE * masks.height
+            parent = name if near or (name is not None and _handle_of(body, fitted[name], gap)) else None
         if parent is None or parent not in fitted:
-            side, how = _fit_alone(body, k, curved, options)
+            try:
+                side, how = _fit_alone(body, k, curved, options)
+            except FIT_FAILURES as err:
+                warnings.append(f"{body.name}: no visible profile and {_failure(err)}; skipped")
+                continue
             if side is None:
                 warnings.append(
                     f"{body.name}: no profile and no body within {NEAR_SHARE:.0%} of the image height; skipped"
@@ -139,13 +158,28 @@ def _fit_profileless(
             continue
         try:
             h = _fit_attached(body, parent, fitted, k, options)
-        except BadInputError as err:
-            warnings.append(f"{body.name}: {err}; skipped")
+        except FIT_FAILURES as err:
+            warnings.append(f"{body.name}: {_failure(err)}; skipped")
             continue
         if h is None:
             warnings.append(f"{body.name}: too small to find an axis; skipped")
             continue
         fitted[body.name] = h
+
+
+#: A small profile-less body is a handle of the fitted body nearest it when the gap
+#: between them is under this share of that body's size (the square root of its mask's
+#: area): a network's handle mask often stops short of the body where the arms are thin.
+HANDLE_REACH = 0.25
+#: ... and when its mask is at most this share of that body's.
+HANDLE_AREA_SHARE = 0.5
+
+
+def _handle_of(body: Instance, parent: Fitted, gap: float) -> bool:
+    """Whether ``body``, ``gap`` pixels from ``parent``, is small and close enough to hang
+    from it although the 3% rule leaves it alone."""
+    area = float(parent.body.area)
+    return body.area <= HANDLE_AREA_SHARE * area and gap <= HANDLE_REACH * area**0.5
 
 
 def _fit_alone(
@@ -257,7 +291,14 @@ def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: 
     k = Intrinsics.square(fit.focal_px, fit.width, fit.height)
     graph = to_graph(list(fit.fitted), k, fit.width, fit.height, size_mm, name, warnings, review=fit.options.review)
     seconds = {**fit.seconds, "graph": time.perf_counter() - t0}
-    return ModelingResult(graph, fit.focal_px, "estimated" if fit.estimated else "given", tuple(warnings), seconds)
+    names_of = part_names(list(fit.fitted))
+    sources: dict[str, tuple[str, ...]] = {
+        names_of[f.body.name]: (f.body.name,) if f.profile_mask is None else (f.body.name, f.profile_mask)
+        for f in fit.fitted
+        if names_of[f.body.name] in graph.names
+    }
+    focal_from = "estimated" if fit.estimated else "given"
+    return ModelingResult(graph, fit.focal_px, focal_from, tuple(warnings), seconds, sources)
 
 
 def model_from_masks(

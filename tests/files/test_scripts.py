@@ -91,3 +91,23 @@ def test_build_writes_the_scripts_beside_the_step(tmp_path):
         main(["build", str(ROOT / "samples" / "tap.json"), "-o", str(tmp_path / "p"), "--formats", "step", "-q"]) == 0
     )
     assert [p.name for p in (tmp_path / "p").iterdir()] == ["model.step"]
+
+
+@pytest.mark.parametrize("script", SCRIPT_FILENAMES)
+def test_scripts_run_without_warnings(tmp_path, script):
+    """CadQuery 2.7 deprecates ``Assembly.save`` (a FutureWarning on every run): the
+    scripts use only APIs that print nothing."""
+    pytest.importorskip("cadquery" if "cadquery" in script else "build123d")
+    write_scripts(load_graph(ROOT / "samples" / "mug.json"), tmp_path)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONWARNINGS")}
+    proc = subprocess.run(
+        [sys.executable, "-I", "-W", "error::FutureWarning", script, "out.step"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Warning" not in proc.stderr, proc.stderr[-2000:]
+    assert (tmp_path / "out.step").is_file()

@@ -169,6 +169,7 @@ def test_run_writes_every_output(tmp_path, capsys):
         "model_cadquery.py",
         "overlay.png",
         "parts.json",
+        "preview.png",
     ]
     g = load_graph(tmp_path / "out" / "parts.json")
     assert g.camera.width == 320 and g.camera.height == 200

@@ -123,3 +123,26 @@ def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_pa
     Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
     with pytest.raises(NothingFoundError, match="no part found"):
         recognize_beside_cad(wall, **kw)
+
+
+def test_the_automatic_mug_keeps_its_handle_attached(tmp_path):
+    # The network's handle mask of samples/mug.jpg is the outer arc alone (its thin arms
+    # are missed), 30 px from the body's mask. It must still hang from the body, and its
+    # ends must reach into the body's wall, so that an edit moves it along and the print
+    # is one piece.
+    from autosweep_cad.graph.axis import sweep_path
+    from autosweep_cad.pipeline.run import run_photo
+    from tests.helpers import ROOT
+
+    res = run_photo(ROOT / "samples" / "mug.jpg", tmp_path / "mug")
+    assert [p.name for p in res.graph.parts] == ["body_0", "handle_0"]
+    body, handle = res.graph.parts
+    assert handle.parent == "body_0"
+    p0, p1 = (np.asarray(p) for p in (body.trajectory.points[0], body.trajectory.points[-1]))
+    axis = (p1 - p0) / np.linalg.norm(p1 - p0)
+    radius = body.profile.radius * min(body.scales)
+    for end in (handle.trajectory.points[0], handle.trajectory.points[-1]):
+        off = np.asarray(end) - p0
+        off -= (off @ axis) * axis
+        assert np.linalg.norm(off) < radius, "the handle's end stops short of the body"
+    assert sweep_path(handle).samples.arclength[-1] > 0

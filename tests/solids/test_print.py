@@ -1,5 +1,6 @@
 """Print preparation (autosweep_cad.solids.printing, `autosweep print`): one watertight solid on
-the bed, a hollow mug open at the top, the thin-wall report, and PrusaSlicer's verdict."""
+the bed, a hollow mug open at the top, the thin-wall report, parts that do not touch printed as
+separate objects side by side, and PrusaSlicer's verdict."""
 
 from __future__ import annotations
 
@@ -18,6 +19,9 @@ from autosweep_cad.solids.printing import MIN_CONTACT_MM2, PrintOptions, make_pr
 from tests.helpers import ROOT, SAMPLES, cylinder, graph
 
 MUG = ROOT / "samples" / "mug.json"
+#: A synthetic mug scene (recognition.synth) whose automatic result is printed: when this
+#: was written its handle came out loose, two objects (the print used to crash on that).
+SCENE_SEED = 1
 
 
 def read_stl(path):
@@ -165,3 +169,92 @@ def test_cli_print_reports(tmp_path, capsys):
     assert code == 0
     assert "warning: pin_0: 0.6 mm thick" in err
     assert "for printing: 40.0 x 40.0 x 30.0 mm" in out
+
+
+# --------------------------------------------------------------------------- parts that do not touch
+
+
+def _objects_of(path):
+    """{object name: (volume names, (n, 3) vertices)} of a 3MF written by write_3mf."""
+    import xml.etree.ElementTree as ET
+
+    ns = {"m": "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"}
+    with zipfile.ZipFile(path) as zf:
+        model = ET.fromstring(zf.read("3D/3dmodel.model"))
+        config = ET.fromstring(zf.read("Metadata/Slic3r_PE_model.config"))
+    names = {
+        o.get("id"): [m.get("value") for v in o.iter("volume") for m in v if m.get("key") == "name"]
+        for o in config.iter("object")
+    }
+    out = {}
+    for o in model.iter(f"{{{ns['m']}}}object"):
+        vertices = np.array([[float(v.get(c)) for c in "xyz"] for v in o.iter(f"{{{ns['m']}}}vertex")])
+        out[o.get("name")] = (names[o.get("id")], vertices)
+    assert [i.get("objectid") for i in model.iter(f"{{{ns['m']}}}item")] == list(names)
+    return out
+
+
+@pytest.fixture(scope="module")
+def loose(tmp_path_factory):
+    """A disc and a post floating above it: two parts that do not touch."""
+    g = graph(
+        cylinder("base_0", radius=20, points=((0, 0, 0), (0, 0, 10))),
+        cylinder("post_0", radius=5, points=((0, 0, 30), (0, 0, 60))),
+    )
+    out = tmp_path_factory.mktemp("loose")
+    return g, prepare_print(g, out), out
+
+
+def test_parts_that_do_not_touch_print_as_separate_objects(loose, tmp_path):
+    g, report, out = loose
+    assert report.objects == [["base_0"], ["post_0"]]  # largest first
+    assert report.bodies == 2
+    assert "2 separate objects (parts that do not touch): base_0 | post_0" in report.summary()
+    assert json.loads((out / "print.json").read_text())["objects"] == [["base_0"], ["post_0"]]
+    assert report.volume_mm3 == pytest.approx(math.pi * (20**2 * 10 + 5**2 * 30), rel=0.01)
+    objects = _objects_of(out / "print.3mf")
+    assert [names for names, _ in objects.values()] == [["base_0"], ["post_0"]]
+    (base_lo, base_hi), (post_lo, post_hi) = [(v.min(0), v.max(0)) for _, v in objects.values()]
+    assert base_lo[2] == pytest.approx(0, abs=1e-4) and post_lo[2] == pytest.approx(0, abs=1e-4)  # both on the bed
+    assert base_hi[2] == pytest.approx(10, abs=1e-3) and post_hi[2] == pytest.approx(30, abs=1e-3)
+    assert base_hi[0] + 4 < post_lo[0], "side by side along x, a gap apart"
+    assert (base_lo[1] + base_hi[1]) / 2 == pytest.approx(0, abs=0.05) == (post_lo[1] + post_hi[1]) / 2
+    assert (base_lo[0] + post_hi[0]) / 2 == pytest.approx(0, abs=0.05)  # the row centred on the bed
+    tris = read_stl(out / "print.stl")
+    assert tris[:, :, 2].min() == pytest.approx(0.0, abs=1e-4)
+    lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
+    assert lo[0] == pytest.approx(base_lo[0], abs=0.05) and hi[0] == pytest.approx(post_hi[0], abs=0.05)
+    info = prusa_info(out / "print.stl")
+    assert info["manifold"] == "yes"
+    assert float(info["volume"]) == pytest.approx(report.volume_mm3, rel=0.01)
+    assert prusa_info(out / "print.3mf")["manifold"] == "yes"
+    prusa_slice(out / "print.3mf", tmp_path / "loose.gcode")
+
+
+def test_loose_parts_are_reported_where_they_are_printed(loose):
+    g, _, _ = loose
+    _, _, report = make_print(g, PrintOptions(min_wall_mm=12))
+    post = next(t for t in report.thin if t.startswith("post_0"))
+    assert "z=0.0 mm" in post, "the post's place in the print, on the bed"
+
+
+def test_a_shell_too_thick_to_hollow_anything_warns(tmp_path, capsys):
+    code = main(["print", str(MUG), "-o", str(tmp_path / "o"), "--shell", "50"])
+    out, err = capsys.readouterr()
+    assert code == 0
+    assert "warning: shell: the 50 mm wall hollows no part" in err
+    report = json.loads((tmp_path / "o" / "print.json").read_text())
+    assert report["hollowed"] == [] and report["left_solid"] == ["body_0", "handle_0"]
+    assert any(t.startswith("shell: the 50 mm wall hollows no part") for t in report["thin"])
+
+
+def test_the_automatic_result_of_a_mug_scene_prints(tmp_path):
+    from recognition.synth.engine import SynthConfig, write_scene
+
+    write_scene(SynthConfig(count=1, seed=SCENE_SEED, size=256, families=("mug",), clutter=False), 0, tmp_path)
+    scene = tmp_path / "scene_000000"
+    out = tmp_path / "out"
+    argv = ["run", str(scene / "image.jpg"), "--masks", str(scene / "masks"), "-o", str(out), "--print", "-q"]
+    assert main(argv) == 0
+    assert prusa_info(out / "print" / "print.3mf")["manifold"] == "yes"
+    prusa_slice(out / "print" / "print.3mf", tmp_path / "scene.gcode", "--scale", "30%")

@@ -1,0 +1,196 @@
+"""Calibrate the run's confidences on synthetic scenes, and measure them on held-out ones.
+
+    python bench/calibrate_confidence.py [--count 150] [--seed 7100] [--test-seed 7300]
+
+Both sets are generated here (``autosweep synth COUNT --seed SEED``, plus half as many
+``--busy`` scenes, so close-ups and second objects are in; 256 px, in a temporary folder).
+Each scene runs as ``autosweep run`` would: the shipped GeoNet, the modeling stage with
+the trajectory LeNet and an estimated focal length. Labels come from the scene's truth:
+
+* a part is good when its silhouette matches the true part it covers (visible masks of
+  one part, body and caps) with IoU >= 0.7;
+* a model is good when its silhouette matches the true objects' masks with IoU >= 0.8.
+
+Two logistic models (autosweep_cad/pipeline/confidence.py names their features) are fitted
+on the calibration set by Newton's method with a small ridge, and written with their
+provenance to autosweep_cad/pipeline/confidence.json. The held-out set gives the area under
+the ROC curve and the Brier score of each, written to bench/results/confidence.json and
+printed as the table the README quotes. The real photos are never used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from autosweep_cad.errors import NothingFoundError
+from autosweep_cad.pipeline.confidence import MODEL_FEATURES, PART_FEATURES, model_features, part_features
+from autosweep_cad.pipeline.preview import model_silhouette, part_silhouettes
+from autosweep_cad.pipeline.run import segmenter, trajectory_classifier
+from recognition.masks import load_photo
+from recognition.metrics import mask_iou
+from recognition.modeling import model_from_masks
+from recognition.synth.engine import SynthConfig, generate
+
+PART_GOOD_IOU = 0.7
+MODEL_GOOD_IOU = 0.8
+RIDGE = 1e-2
+
+
+def _truth(scene: Path) -> dict[str, np.ndarray]:
+    """The scene's true visible masks, one union per annotated part."""
+    from PIL import Image
+
+    meta = json.loads((scene / "scene.json").read_text())
+    parts: dict[str, np.ndarray] = {}
+    for e in meta["instances"]:
+        if e["file"]:
+            m = np.asarray(Image.open(scene / e["file"])) >= 128
+            parts[e["part"]] = parts.get(e["part"], np.zeros_like(m)) | m
+    return parts
+
+
+def _rows(folder: Path) -> tuple[list, list]:
+    """Per part (features, good) and per model (graph, masks, sources, good) of a set."""
+    seg, classifier = segmenter(), trajectory_classifier()
+    part_rows, models = [], []
+    for scene in sorted(folder.glob("scene_*")):
+        image = load_photo(next(scene.glob("image.*")))
+        try:
+            s = seg(image)
+            res = model_from_masks(s.masks, classifier=classifier)
+        except NothingFoundError:  # no part found: no model to trust or distrust
+            continue
+        truth = _truth(scene)
+        feats = part_features(res.graph, s.masks, res.sources, s.scores)
+        sil = part_silhouettes(res.graph)
+        for name, f in feats.items():
+            best = max((mask_iou(sil[name], t) for t in truth.values()), default=0.0)
+            part_rows.append((f, best >= PART_GOOD_IOU))
+        union = np.logical_or.reduce(list(truth.values())) if truth else np.zeros(s.masks.union().shape, bool)
+        good = mask_iou(model_silhouette(res.graph), union) >= MODEL_GOOD_IOU
+        models.append((res.graph, s.masks, res.sources, feats, good))
+    return part_rows, models
+
+
+def _fit(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Ridge-regularized logistic regression by Newton's method: [bias, weights...]."""
+    a = np.column_stack([np.ones(len(x)), x])
+    w = np.zeros(a.shape[1])
+    for _ in range(50):
+        p = 1 / (1 + np.exp(-(a @ w)))
+        grad = a.T @ (p - y) + RIDGE * np.r_[0, w[1:]]
+        hess = (a * (p * (1 - p))[:, None]).T @ a + RIDGE * np.diag(np.r_[0, np.ones(len(w) - 1)])
+        step = np.linalg.solve(hess, grad)
+        w -= step
+        if np.abs(step).max() < 1e-9:
+            break
+    return w
+
+
+def _auc(score: np.ndarray, good: np.ndarray) -> float:
+    """Area under the ROC curve: the chance a good one outscores a bad one (ties half)."""
+    pos, neg = score[good], score[~good]
+    if not len(pos) or not len(neg):
+        return float("nan")
+    wins = (pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
+    return float(wins / (len(pos) * len(neg)))
+
+
+def _predict(w: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return 1 / (1 + np.exp(-(w[0] + x @ w[1:])))
+
+
+def _model_x(models: list, wp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    xs, ys = [], []
+    for graph, masks, sources, feats, good in models:
+        parts = {n: float(_predict(wp, np.array([[f[k] for k in PART_FEATURES]]))[0]) for n, f in feats.items()}
+        mf = model_features(graph, masks, parts, sources)
+        xs.append([mf[k] for k in MODEL_FEATURES])
+        ys.append(good)
+    return np.array(xs, float), np.array(ys, bool)
+
+
+def _make_set(root: Path, count: int, seed: int) -> Path:
+    generate(SynthConfig(count=count, seed=seed, size=256), root / "default", progress=False)
+    generate(SynthConfig(count=count // 2, seed=seed + 50, size=256, busy=True), root / "busy", progress=False)
+    return root
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=150)
+    ap.add_argument("--seed", type=int, default=7100)
+    ap.add_argument("--test-seed", type=int, default=7300)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        sets = {}
+        for name, seed in (("calibration", args.seed), ("held_out", args.test_seed)):
+            root = _make_set(Path(tmp) / name, args.count, seed)
+            rows = [_rows(root / "default"), _rows(root / "busy")]
+            sets[name] = (rows[0][0] + rows[1][0], rows[0][1] + rows[1][1])
+    px = np.array([[f[k] for k in PART_FEATURES] for f, _ in sets["calibration"][0]], float)
+    py = np.array([g for _, g in sets["calibration"][0]], bool)
+    wp = _fit(px, py.astype(float))
+    mx, my = _model_x(sets["calibration"][1], wp)
+    wm = _fit(mx, my.astype(float))
+    report = {}
+    for name, (prow, models) in sets.items():
+        x = np.array([[f[k] for k in PART_FEATURES] for f, _ in prow], float)
+        y = np.array([g for _, g in prow], bool)
+        mxs, mys = _model_x(models, wp)
+        pp, pm = _predict(wp, x), _predict(wm, mxs)
+        report[name] = {
+            "parts": len(y),
+            "parts_good": int(y.sum()),
+            "part_auc": round(_auc(pp, y), 3),
+            "part_brier": round(float(np.mean((pp - y) ** 2)), 3),
+            "models": len(mys),
+            "models_good": int(mys.sum()),
+            "model_auc": round(_auc(pm, mys), 3),
+            "model_brier": round(float(np.mean((pm - mys) ** 2)), 3),
+            "low_confidence_share_of_bad": round(float(np.mean(pm[~mys] < 0.5)), 3) if (~mys).any() else None,
+            "low_confidence_share_of_good": round(float(np.mean(pm[mys] < 0.5)), 3) if mys.any() else None,
+        }
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+    ).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", "autosweep_cad", "recognition"], capture_output=True, text=True, cwd=ROOT
+    ).stdout
+    commit += "+dirty" if dirty.strip() else ""
+    cal = {
+        "provenance": {
+            "command": f"python bench/calibrate_confidence.py --count {args.count} --seed {args.seed} --test-seed {args.test_seed}",
+            "commit": commit,
+            "sets": f"autosweep synth {args.count} --seed S --size 256, plus {args.count // 2} --busy at seed S+50; S = {args.seed} (calibration), {args.test_seed} (held out)",
+            "labels": f"part good: silhouette IoU >= {PART_GOOD_IOU} with the true part; model good: silhouette IoU >= {MODEL_GOOD_IOU} with the true objects",
+            "held_out": report["held_out"],
+        },
+        "part": {"weights": {"bias": float(wp[0]), **{k: float(v) for k, v in zip(PART_FEATURES, wp[1:])}}},
+        "model": {"weights": {"bias": float(wm[0]), **{k: float(v) for k, v in zip(MODEL_FEATURES, wm[1:])}}},
+    }
+    (ROOT / "autosweep_cad" / "pipeline" / "confidence.json").write_text(json.dumps(cal, indent=1) + "\n")
+    (ROOT / "bench" / "results").mkdir(exist_ok=True)
+    (ROOT / "bench" / "results" / "confidence.json").write_text(json.dumps(report, indent=1) + "\n")
+    print(
+        "| set | parts (good) | part AUC | part Brier | models (good) | model AUC | model Brier | bad models flagged < 0.5 | good models flagged |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, r in report.items():
+        print(
+            f"| {name} | {r['parts']} ({r['parts_good']}) | {r['part_auc']:.3f} | {r['part_brier']:.3f} | {r['models']} ({r['models_good']}) | {r['model_auc']:.3f} | {r['model_brier']:.3f} | {r['low_confidence_share_of_bad']} | {r['low_confidence_share_of_good']} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
