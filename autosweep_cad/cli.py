@@ -462,10 +462,19 @@ def _check_run_options(args: argparse.Namespace) -> None:
         raise BadInputError("--min-confidence", f"must be a confidence within 0..1 (got {args.min_confidence})")
 
 
+def _run_options(args: argparse.Namespace):
+    """The checked camera, size and confidence options of `run` and `batch`, as one
+    :class:`~autosweep_cad.pipeline.batch.RunOptions`."""
+    from autosweep_cad.pipeline.batch import RunOptions
+
+    _check_run_options(args)
+    return RunOptions(focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, min_confidence=args.min_confidence)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from autosweep_cad.pipeline.run import run_photo, run_with_masks
 
-    _check_run_options(args)
+    options = _run_options(args).as_kwargs()
     print_options = None
     if args.to_print:
         from autosweep_cad.solids.printing import PrintOptions
@@ -475,27 +484,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise BadInputError("--shell", "needs --print")
     if args.masks is None:
         report = run_photo(
-            args.photo,
-            args.out,
-            focal_px=args.focal_px,
-            fov_deg=args.fov,
-            size_mm=args.size,
-            refine=args.refine,
-            print_options=print_options,
-            overlap_imports=True,
-            min_confidence=args.min_confidence,
+            args.photo, args.out, refine=args.refine, print_options=print_options, overlap_imports=True, **options
         )
     else:
-        report = run_with_masks(
-            args.photo,
-            args.masks,
-            args.out,
-            focal_px=args.focal_px,
-            fov_deg=args.fov,
-            size_mm=args.size,
-            print_options=print_options,
-            min_confidence=args.min_confidence,
-        )
+        report = run_with_masks(args.photo, args.masks, args.out, print_options=print_options, **options)
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
@@ -561,9 +553,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from autosweep_cad.pipeline.batch import RunOptions, run_batch
+    from autosweep_cad.pipeline.batch import run_batch
 
-    _check_run_options(args)
+    options = _run_options(args)
     result = run_batch(
         args.inputs,
         args.out,
@@ -571,9 +563,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         masks_root=args.masks_root,
         resume=args.resume,
-        options=RunOptions(
-            focal_px=args.focal_px, fov_deg=args.fov, size_mm=args.size, min_confidence=args.min_confidence
-        ),
+        options=options,
         progress=not args.quiet,
         debug=args.debug,
     )

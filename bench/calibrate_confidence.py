@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.pipeline.confidence import MODEL_FEATURES, PART_FEATURES, model_features, part_features
-from autosweep_cad.pipeline.preview import model_silhouette, part_silhouettes
+from autosweep_cad.pipeline.preview import part_silhouettes
 from autosweep_cad.pipeline.run import segmenter, trajectory_classifier
 from recognition.masks import load_photo
 from recognition.metrics import mask_iou
@@ -60,7 +60,7 @@ def _truth(scene: Path) -> dict[str, np.ndarray]:
 
 
 def _rows(folder: Path) -> tuple[list, list]:
-    """Per part (features, good) and per model (graph, masks, sources, good) of a set."""
+    """Per part (features, good) and per model (part silhouettes, masks, sources, features, good) of a set."""
     seg, classifier = segmenter(), trajectory_classifier()
     part_rows, models = [], []
     for scene in sorted(folder.glob("scene_*")):
@@ -71,14 +71,14 @@ def _rows(folder: Path) -> tuple[list, list]:
         except NothingFoundError:  # no part found: no model to trust or distrust
             continue
         truth = _truth(scene)
-        feats = part_features(res.graph, s.masks, res.sources, s.scores)
         sil = part_silhouettes(res.graph)
+        feats = part_features(res.graph, s.masks, res.sources, s.scores, sil)
         for name, f in feats.items():
             best = max((mask_iou(sil[name], t) for t in truth.values()), default=0.0)
             part_rows.append((f, best >= PART_GOOD_IOU))
         union = np.logical_or.reduce(list(truth.values())) if truth else np.zeros(s.masks.union().shape, bool)
-        good = mask_iou(model_silhouette(res.graph), union) >= MODEL_GOOD_IOU
-        models.append((res.graph, s.masks, res.sources, feats, good))
+        good = mask_iou(np.logical_or.reduce(list(sil.values())), union) >= MODEL_GOOD_IOU
+        models.append((sil, s.masks, res.sources, feats, good))
     return part_rows, models
 
 
@@ -112,9 +112,9 @@ def _predict(w: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def _model_x(models: list, wp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     xs, ys = [], []
-    for graph, masks, sources, feats, good in models:
+    for sil, masks, sources, feats, good in models:
         parts = {n: float(_predict(wp, np.array([[f[k] for k in PART_FEATURES]]))[0]) for n, f in feats.items()}
-        mf = model_features(graph, masks, parts, sources)
+        mf = model_features(masks, parts, sources, sil)
         xs.append([mf[k] for k in MODEL_FEATURES])
         ys.append(good)
     return np.array(xs, float), np.array(ys, bool)

@@ -62,14 +62,20 @@ def _logistic(weights: Mapping[str, float], features: Mapping[str, float]) -> fl
 
 
 def part_features(
-    graph: PartGraph, masks: MaskSet, sources: Mapping[str, tuple[str, ...]], scores: Mapping[str, float] | None
+    graph: PartGraph,
+    masks: MaskSet,
+    sources: Mapping[str, tuple[str, ...]],
+    scores: Mapping[str, float] | None,
+    silhouettes: Mapping[str, np.ndarray],
 ) -> dict[str, dict[str, float]]:
     """Part name -> its evidence (:data:`PART_FEATURES`). ``scores``: the segmenter's
-    per-mask confidence (None: the masks were given, and count as certain)."""
-    from autosweep_cad.pipeline.preview import part_silhouettes
-
+    per-mask confidence (None: the masks were given, and count as certain);
+    ``silhouettes``: :func:`~autosweep_cad.pipeline.preview.part_silhouettes` of the graph."""
     by_name = {i.name: i for i in masks.instances}
-    silhouettes = part_silhouettes(graph)
+
+    def score(name: str) -> float:
+        return 1.0 if scores is None else float(scores.get(name, 0.0))
+
     out = {}
     for part in graph.parts:
         names = sources.get(part.name, ())
@@ -77,7 +83,6 @@ def part_features(
         if not used:
             continue
         target = np.logical_or.reduce([i.mask for i in used])
-        score = (lambda n: 1.0) if scores is None else (lambda n: float(scores.get(n, 0.0)))
         out[part.name] = {
             "body_score": score(names[0]),
             "profile_score": score(names[1]) if len(names) > 1 else 0.0,
@@ -88,18 +93,20 @@ def part_features(
 
 
 def model_features(
-    graph: PartGraph, masks: MaskSet, parts: Mapping[str, float], sources: Mapping[str, tuple[str, ...]]
+    masks: MaskSet,
+    parts: Mapping[str, float],
+    sources: Mapping[str, tuple[str, ...]],
+    silhouettes: Mapping[str, np.ndarray],
 ) -> dict[str, float]:
-    """The model's evidence (:data:`MODEL_FEATURES`) from its parts' confidences."""
-    from autosweep_cad.pipeline.preview import model_silhouette
-
+    """The model's evidence (:data:`MODEL_FEATURES`) from its parts' confidences; the
+    model's silhouette is the union of its parts' (one rasterization serves both)."""
     by_name = {i.name: i for i in masks.instances}
     weight = {p: sum(by_name[n].area for n in sources.get(p, ()) if n in by_name) for p in parts}
     total = sum(weight.values()) or 1.0
     return {
         "part_mean": sum(parts[p] * weight[p] for p in parts) / total if parts else 0.0,
         "part_min": min(parts.values()) if parts else 0.0,
-        "silhouette_iou": mask_iou(model_silhouette(graph), masks.union()),
+        "silhouette_iou": mask_iou(np.logical_or.reduce(list(silhouettes.values())), masks.union()),
     }
 
 
@@ -107,8 +114,11 @@ def confidence(
     graph: PartGraph, masks: MaskSet, sources: Mapping[str, tuple[str, ...]], scores: Mapping[str, float] | None
 ) -> Confidence:
     """The calibrated confidences of a recognized model (its graph must have a camera)."""
+    from autosweep_cad.pipeline.preview import part_silhouettes
+
     cal = _calibration()
-    feats = part_features(graph, masks, sources, scores)
+    silhouettes = part_silhouettes(graph)
+    feats = part_features(graph, masks, sources, scores, silhouettes)
     parts = {name: _logistic(cal["part"]["weights"], f) for name, f in feats.items()}
-    model = _logistic(cal["model"]["weights"], model_features(graph, masks, parts, sources))
+    model = _logistic(cal["model"]["weights"], model_features(masks, parts, sources, silhouettes))
     return Confidence(model, parts)
