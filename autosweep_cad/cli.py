@@ -59,7 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"autosweep {__version__}")
     _common(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for add in (_add_build, _add_edit, _add_print, _add_run, _add_eval, _add_synth, _add_batch, _add_train):
+    for add in (
+        _add_build,
+        _add_edit,
+        _add_print,
+        _add_run,
+        _add_eval,
+        _add_synth,
+        _add_batch,
+        _add_train,
+        _add_studio,
+    ):
         add(sub)
     return parser
 
@@ -186,7 +196,8 @@ def _add_run(sub) -> None:
         description="Recover every part of the object in PHOTO and write model.step, model.stl, "
         "model.3mf, model.glb, parts.json (with each part's confidence), overlay.png, preview.png and masks/. Without --masks the part masks are "
         "predicted by the shipped GeoNet; with --masks the network is skipped.",
-        epilog="examples:\n  autosweep run samples/mug.jpg -o out/mug\n  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
+        epilog="examples:\n  autosweep run samples/mug.jpg -o out/mug\n  autosweep run samples/mug.jpg --box 100,90,400,420 -o out/mug\n"
+        "  autosweep run photo.jpg --masks photo_masks/ -o out/photo\n"
         "  autosweep run photo.jpg --masks labels.json --fov 45 -o out/photo --size 120\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -197,6 +208,14 @@ def _add_run(sub) -> None:
         default=None,
         metavar="DIR",
         help="folder of <class>_<k>.png masks, or a COCO .json (default: predict them)",
+    )
+    p.add_argument(
+        "--box",
+        default=None,
+        metavar="X0,Y0,X1,Y1",
+        help="recognize only the object inside this box, in pixels of the photo as displayed (x right, y down; "
+        "X1 and Y1 exclusive, as a crop box); it must lie inside the photo and be at least 8 px a side. "
+        "With --masks it keeps the given masks that lie mostly inside it, clipped to it",
     )
     p.add_argument(
         "--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)"
@@ -274,6 +293,20 @@ def _add_synth(sub) -> None:
         "--busy",
         action="store_true",
         help="frame scenes as real photos often are: close-ups the frame cuts, a second object beside the first",
+    )
+    p.add_argument(
+        "--style",
+        choices=("default", "photographic"),
+        default="default",
+        help="photographic: real photos and textures around the objects, product shots, small and several objects, "
+        "empty photos (needs the photo library: python -m recognition.synth.library)",
+    )
+    p.add_argument(
+        "--photos",
+        type=Path,
+        default=Path("data/photos"),
+        metavar="DIR",
+        help="the photo library (default data/photos)",
     )
     p.add_argument(
         "--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes (default: 2 or the cores there are)"
@@ -482,18 +515,31 @@ def cmd_run(args: argparse.Namespace) -> int:
         print_options = PrintOptions(shell_mm=args.shell).check()
     elif args.shell is not None:
         raise BadInputError("--shell", "needs --print")
+    box = None
+    if args.box is not None:
+        from recognition.masks import Box
+
+        box = Box.parse(args.box, where="--box")
     if args.masks is None:
         report = run_photo(
-            args.photo, args.out, refine=args.refine, print_options=print_options, overlap_imports=True, **options
+            args.photo,
+            args.out,
+            refine=args.refine,
+            print_options=print_options,
+            overlap_imports=True,
+            box=box,
+            **options,
         )
     else:
-        report = run_with_masks(args.photo, args.masks, args.out, print_options=print_options, **options)
+        report = run_with_masks(
+            args.photo, args.masks, args.out, print_options=print_options, box=box, overlap_imports=True, **options
+        )
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in report.seconds.items())
     _say(
         args,
-        f"{len(report.graph.parts)} part(s) from {args.photo} -> {args.out} (confidence {report.graph.confidence:.2f}; "
+        f"{len(report.graph.parts)} part(s) from {args.photo}{'' if box is None else f' in box {box}'} -> {args.out} (confidence {report.graph.confidence:.2f}; "
         f"focal {report.focal_px:.0f} px, {report.focal_from}; {stages})",
     )
     return ExitCode.OK
@@ -528,6 +574,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         supersample=args.supersample,
         clutter=args.clutter,
         busy=args.busy,
+        style=args.style,
+        photos=str(args.photos),
         workers=args.workers,
     ).check()
     t0 = time.perf_counter()
@@ -578,6 +626,98 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if len(failed) > 20:
         print(f"failed: ... and {len(failed) - 20} more (see {args.out}/batch.jsonl)", file=sys.stderr)
     return ExitCode.OK if not failed else ExitCode.INTERNAL
+
+
+def _add_studio(sub) -> None:
+    p = sub.add_parser(
+        "studio",
+        help="check and correct a photo's model in the browser, then save it as `run` does",
+        description="Model PHOTO (as `autosweep run`, or from --masks), then serve a local page that shows the "
+        "photo with its masks, the model's outline and the model in 3D, and corrects it: delete a part or a mask, "
+        "change a mask's class, box a missed part, set a real dimension, undo and redo. Save writes OUT as "
+        "`autosweep run` does, with the photo's copy and studio.json; `autosweep studio OUT` reopens it. "
+        "The page is served on 127.0.0.1 with a token in the URL it prints; Ctrl+C stops it.",
+        epilog="examples:\n  autosweep studio samples/mug.jpg -o out/mug\n  autosweep studio out/mug\n"
+        "  autosweep studio photo.jpg --masks photo_masks/ -o out/photo --no-browser --port 8765\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("target", type=Path, metavar="PHOTO|OUT", help="a photo, or a folder a studio saved")
+    p.add_argument(
+        "-o", "--out", type=Path, default=None, metavar="OUT", help="where Save writes (default: out/<photo name>)"
+    )
+    p.add_argument(
+        "--masks", type=Path, default=None, metavar="DIR", help="start from these masks (as run --masks) instead"
+    )
+    p.add_argument(
+        "--size", type=float, default=100.0, metavar="MM", help="largest dimension of the model in mm (default 100)"
+    )
+    p.add_argument("--port", type=int, default=0, metavar="N", help="port to listen on (default: a free one)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        metavar="H",
+        help="address to listen on (default 127.0.0.1: this machine only; anything else lets the network in, "
+        "with the token)",
+    )
+    p.add_argument("--no-browser", action="store_true", help="print the page's URL but open no browser")
+    _common(p)
+    p.set_defaults(func=cmd_studio)
+
+
+def _studio_session(args: argparse.Namespace):
+    """The session `studio` serves: a saved folder reopened, or a photo modeled."""
+    import math
+
+    from autosweep_cad.pipeline.studio.session import Session
+
+    if not (0 < args.size < 1e5 and math.isfinite(args.size)):
+        raise BadInputError("--size", f"must be a positive length in mm (got {args.size})")
+    if not 0 <= args.port <= 65535:
+        raise BadInputError("--port", f"must be 0..65535 (got {args.port})")
+    target = args.target
+    if target.is_dir():
+        if args.masks is not None or args.out is not None:
+            raise BadInputError(str(target), "is a saved folder, reopened as it is: --masks and -o go with a PHOTO")
+        _say(args, f"reopening {target} ...")
+        return Session.reopen(target)
+    if not target.is_file():
+        raise BadInputError(str(target), "no such photo or saved folder")
+    out = args.out if args.out is not None else Path("out") / target.stem
+    _say(args, f"modeling {target} ({'masks ' + str(args.masks) if args.masks else 'the network finds the parts'}) ...")
+    return Session.open_photo(target, out, masks=args.masks, size_mm=args.size)
+
+
+def cmd_studio(args: argparse.Namespace) -> int:
+    import signal
+    import webbrowser
+
+    session = _studio_session(args)
+    try:
+        from autosweep_cad.pipeline.studio.server import start
+
+        running = start(session, host=args.host, port=args.port)
+
+        def stop(signum, frame):
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, stop)
+        try:
+            # Printed even with --quiet: the URL (and its token) is how the page is opened.
+            print(f"studio: {running.url}", flush=True)
+            _say(args, f"saving to {session.out}; Ctrl+C stops the studio")
+            if args.host not in ("127.0.0.1", "localhost", "::1"):
+                print(f"warning: listening on {args.host}: anyone with the URL can reach the studio", file=sys.stderr)
+            if not args.no_browser:
+                webbrowser.open(running.url)
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            _say(args, "studio stopped")
+        finally:
+            running.stop()
+    finally:
+        session.close()
+    return ExitCode.OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:

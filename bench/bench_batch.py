@@ -3,8 +3,10 @@
     nice -n 15 python bench/bench_batch.py [--photos 20] [--load 200] [--size 128] [--seed 11]
 
 1. ``--photos`` scenes through a local cluster of 1 and then 2 workers: photos per
-   second over the whole batch (cluster start and each worker's first imports included)
-   and in the steady state (from the first photo done to the last).
+   second over the whole batch (cluster start and each worker's warm-up included)
+   and in the steady state (from the first photo done to the last), and what each
+   worker's first photo cost against its later ones (the workers warm up when they
+   start: ``autosweep_cad/pipeline/warm.py``).
 2. ``--load`` scenes through 2 workers: every worker's peak resident memory after each
    photo, to show it stays flat (no growth per photo).
 
@@ -43,14 +45,32 @@ def _scenes(n: int, size: int, seed: int) -> list[Path]:
     return sorted(root.glob("scene_*"))[:n]
 
 
+def _first_vs_later(records: list[dict], done_at: list[float]) -> dict:
+    """Each worker's first photo (in the order its photos finished) against the median of
+    its later ones, in seconds of the photo itself."""
+    per_worker: dict[int, list[tuple[float, float]]] = {}
+    for r, t in zip(records, done_at):
+        per_worker.setdefault(r["worker"], []).append((t, r["seconds"]))
+    firsts, later = [], []
+    for runs in per_worker.values():
+        runs.sort()
+        firsts.append(runs[0][1])
+        later += [s for _, s in runs[1:]]
+    first, rest = statistics.median(firsts), statistics.median(later) if later else float("nan")
+    return {
+        "first_photo_s": round(first, 3),
+        "later_photo_s": round(rest, 3),
+        "first_over_later": round(first / rest, 2),
+    }
+
+
 def _throughput(scenes: list[Path], workers: int) -> dict:
     with tempfile.TemporaryDirectory(dir=ROOT / "data") as tmp:
         t0 = time.perf_counter()
         result = run_batch(scenes, Path(tmp) / "out", workers=workers, options=OPTIONS, progress=False)
         wall = time.perf_counter() - t0
-        done = [
-            os.stat(Path(tmp) / "out" / r["out"] / ".autosweep-done.json").st_mtime for r in result.records if r["out"]
-        ]
+        ok_records = [r for r in result.records if r["out"]]
+        done = [os.stat(Path(tmp) / "out" / r["out"] / ".autosweep-done.json").st_mtime for r in ok_records]
     ok = sum(r["status"] == "ok" for r in result.records)
     span = max(done) - min(done) if len(done) > 1 else float("nan")
     return {
@@ -61,6 +81,7 @@ def _throughput(scenes: list[Path], workers: int) -> dict:
         "photos_per_s": round(len(scenes) / wall, 3),
         "steady_photos_per_s": round((len(done) - 1) / span, 3) if span == span and span > 0 else None,
         "median_photo_s": round(statistics.median(r["seconds"] for r in result.records if r["seconds"]), 3),
+        **_first_vs_later(ok_records, done),
     }
 
 

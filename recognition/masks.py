@@ -25,7 +25,17 @@ import numpy as np
 
 from autosweep_cad.errors import BadInputError
 
-__all__ = ["Instance", "MaskClass", "MaskError", "MaskSet", "exif_focal_px", "load_photo", "read_masks", "write_masks"]
+__all__ = [
+    "Box",
+    "Instance",
+    "MaskClass",
+    "MaskError",
+    "MaskSet",
+    "exif_focal_px",
+    "load_photo",
+    "read_masks",
+    "write_masks",
+]
 
 _NAME = re.compile(r"^(cylinder_body|cylinder_profile|cuboid_body|cuboid_profile)_(\d{1,4})\.png$")
 #: Components smaller than this share of the image are specks and are dropped.
@@ -34,6 +44,13 @@ SPECK_FRACTION = 2e-4
 MAX_PIXELS = 40_000_000
 #: Most instance masks read for one photo (a body and a profile for each of up to 200 parts).
 MAX_INSTANCES = 400
+#: A box prompt (``--box``) is at least this many pixels a side: below it no part's
+#: mask is large enough to fit a profile to.
+MIN_BOX_SIDE = 8
+#: An instance belongs to a box when at least this share of its pixels lies inside it: a
+#: part of the object that pokes out of a tight box stays, a neighbour that reaches into it goes.
+BOX_KEEP_SHARE = 0.5
+_BOX_TEXT = re.compile(r"\s*([-+]?[0-9]+)\s*,\s*([-+]?[0-9]+)\s*,\s*([-+]?[0-9]+)\s*,\s*([-+]?[0-9]+)\s*", re.ASCII)
 
 
 class MaskError(BadInputError):
@@ -74,6 +91,53 @@ class Instance:
 
 
 @dataclass(frozen=True)
+class Box:
+    """A box prompt in photo pixels (x right, y down, of the photo as displayed, its EXIF
+    orientation applied): columns ``x0 .. x1 - 1`` and rows ``y0 .. y1 - 1``. ``x1`` and
+    ``y1`` are exclusive, as in a Pillow crop box or a numpy slice."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+
+    @classmethod
+    def parse(cls, text: str, *, where: str) -> Box:
+        """``"X0,Y0,X1,Y1"`` -> Box; BadInputError naming ``where`` and the text when it is
+        not four integers, is inverted, or is under :data:`MIN_BOX_SIDE` px a side."""
+        at = f"{where} {text}"
+        m = _BOX_TEXT.fullmatch(text)
+        if m is None:
+            raise BadInputError(at, "not four integers X0,Y0,X1,Y1")
+        box = cls(*(int(g) for g in m.groups()))
+        if box.x1 <= box.x0 or box.y1 <= box.y0:
+            raise BadInputError(at, "inverted: X1 must be greater than X0 and Y1 greater than Y0")
+        if min(box.width, box.height) < MIN_BOX_SIDE:
+            raise BadInputError(at, f"{box.width}x{box.height} px is under {MIN_BOX_SIDE} px a side")
+        return box
+
+    @property
+    def width(self) -> int:
+        return self.x1 - self.x0
+
+    @property
+    def height(self) -> int:
+        return self.y1 - self.y0
+
+    def __str__(self) -> str:
+        return f"{self.x0},{self.y0},{self.x1},{self.y1}"
+
+    def check_inside(self, width: int, height: int) -> Box:
+        """This box, or a BadInputError naming it when it reaches outside a width x height photo."""
+        if self.x0 < 0 or self.y0 < 0 or self.x1 > width or self.y1 > height:
+            raise BadInputError(
+                f"box {self}",
+                f"reaches outside the {width}x{height} photo (0 <= X0 < X1 <= {width}, 0 <= Y0 < Y1 <= {height})",
+            )
+        return self
+
+
+@dataclass(frozen=True)
 class MaskSet:
     """All instances of one photo (all (H, W)) and the warnings met while reading them."""
 
@@ -99,6 +163,42 @@ class MaskSet:
     @property
     def profiles(self) -> list[Instance]:
         return [i for i in self.instances if not i.cls.is_body]
+
+    def within(self, box: Box) -> tuple[MaskSet, dict[str, str]]:
+        """The instances of the object in ``box``, and their old name -> new name.
+
+        An instance is kept when :data:`BOX_KEEP_SHARE` of its pixels lie inside the box;
+        it is clipped to the box (its largest piece, one region per instance) and the kept
+        ones are numbered again from 0 per class. A profile is kept only with a kept body
+        under it (a body's mask includes its visible profile). No body kept: no instance."""
+        inside = np.zeros((self.height, self.width), dtype=bool)
+        inside[box.y0 : box.y1, box.x0 : box.x1] = True
+        kept: list[Instance] = []
+        for inst in self.instances:
+            clipped = inst.mask & inside
+            if clipped.sum() >= BOX_KEEP_SHARE * inst.area:
+                kept.append(Instance(inst.cls, inst.number, _largest_piece(clipped), inst.source))
+        bodies = self.union([i for i in kept if i.cls.is_body])
+        kept = [i for i in kept if i.cls.is_body or (i.mask & bodies).any()]
+        names: dict[str, str] = {}
+        counters: dict[MaskClass, int] = {}
+        renumbered = []
+        for inst in kept:
+            k = counters.get(inst.cls, 0)
+            counters[inst.cls] = k + 1
+            renumbered.append(Instance(inst.cls, k, inst.mask, inst.source))
+            names[inst.name] = renumbered[-1].name
+        return MaskSet(self.width, self.height, tuple(renumbered), self.warnings), names
+
+
+def _largest_piece(mask: np.ndarray) -> np.ndarray:
+    """The largest 8-connected piece of a mask (a mask clipped by a box may fall apart)."""
+    from scipy.ndimage import label
+
+    lab, n = label(mask, structure=np.ones((3, 3), dtype=bool))
+    if n <= 1:
+        return mask
+    return lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
 
 
 #: The formats read, by Pillow's names (JPEG includes the multi-picture MPO files of some cameras).

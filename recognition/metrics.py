@@ -7,6 +7,10 @@
   and matched greedily to unmatched true instances of that class at mask IoU >= t; AP is
   the area under the precision envelope (COCO's 101-point interpolation); the mean is over
   the classes that have true instances.
+- **False parts per photo** (objectness, beyond the paper): a predicted instance of any
+  class with less than half of its pixels on any true instance covers no object (a
+  backdrop, a table edge, a distractor); their count over the number of photos added,
+  empty photos included.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import numpy as np
 
 from recognition.masks import MaskClass
 
-__all__ = ["MaskScores", "mask_iou"]
+__all__ = ["MaskScores", "count_false_parts", "mask_iou"]
 
 CLASSES = tuple(MaskClass)
 
@@ -27,6 +31,16 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     (1.0). The one mask IoU of the project: metrics, modeling and evaluation use it."""
     union = np.logical_or(a, b).sum()
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
+
+
+def count_false_parts(true: list[tuple[MaskClass, np.ndarray]], pred: list[np.ndarray]) -> int:
+    """How many predicted masks have less than half their pixels on any true instance."""
+    if not pred:
+        return 0
+    objects = np.zeros(pred[0].shape, bool)
+    for _, m in true:
+        objects |= m
+    return sum(1 for m in pred if m.any() and np.logical_and(m, objects).sum() < 0.5 * m.sum())
 
 
 @dataclass
@@ -39,12 +53,16 @@ class MaskScores:
     #: per class: list of (score, best IoU per threshold matched?) filled by add()
     detections: dict = field(default_factory=lambda: {c: [] for c in CLASSES})
     n_true: dict = field(default_factory=lambda: {c: 0 for c in CLASSES})
+    photos: int = 0
+    false_parts: int = 0
 
     def add(self, true: list[tuple[MaskClass, np.ndarray]], pred: list[tuple[MaskClass, np.ndarray, float]]) -> None:
         """One image: true ``(class, mask)`` and predicted ``(class, mask, score)``."""
+        self.photos += 1
         shape = true[0][1].shape if true else (pred[0][1].shape if pred else None)
         if shape is None:
             return
+        self.false_parts += count_false_parts(true, [m for _, m, _ in pred])
         for c in CLASSES:
             t = np.zeros(shape, bool)
             p = np.zeros(shape, bool)
@@ -94,6 +112,7 @@ class MaskScores:
 
     def summary(self) -> dict[str, float]:
         out = {f"iou_{k}": v for k, v in self.iou().items()}
+        out["false_parts_per_photo"] = self.false_parts / max(self.photos, 1)
         for thr in self.thresholds:
             out.update({f"ap{int(thr * 100)}_{k}": v for k, v in self.ap(thr).items()})
         return out

@@ -96,6 +96,10 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics, *, orthogr
     sel = np.flatnonzero(ok)
     counts = (bw * bh)[sel]
 
+    # Per-triangle columns, contiguous: each pair below takes its triangle's values by
+    # np.repeat (triangles come in order), cheaper than gathering rows of (m, 3) arrays.
+    ax_, ay_ = [np.ascontiguousarray(px[:, i]) for i in range(3)], [np.ascontiguousarray(py[:, i]) for i in range(3)]
+
     # Batches of whole triangles, each under BATCH_PAIRS candidate pixels.
     cum = np.cumsum(counts)
     start = 0
@@ -104,16 +108,18 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, k: Intrinsics, *, orthogr
         stop = max(start + 1, int(np.searchsorted(cum, done + BATCH_PAIRS, side="right")))
         t, c = sel[start:stop], counts[start:stop]
         start = stop
-        owner = np.repeat(np.arange(len(t)), c)
+        ti = np.repeat(t, c)
         local = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
-        ti = t[owner]
-        qx = x0[ti] + local % bw[ti]
-        qy = y0[ti] + local // bw[ti]
+        dy, dx = np.divmod(local, np.repeat(bw[t], c))
+        qx = np.repeat(x0[t], c) + dx
+        qy = np.repeat(y0[t], c) + dy
         sx, sy = qx + 0.5, qy + 0.5
-        ax, ay = px[ti], py[ti]
+        ax0, ax1, ax2 = (np.repeat(a[t], c) for a in ax_)
+        ay0, ay1, ay2 = (np.repeat(a[t], c) for a in ay_)
+        at = np.repeat(area[t], c)
         # Barycentrics from edge functions, normalised by the signed area.
-        l0 = ((ax[:, 1] - sx) * (ay[:, 2] - sy) - (ax[:, 2] - sx) * (ay[:, 1] - sy)) / area[ti]
-        l1 = ((ax[:, 2] - sx) * (ay[:, 0] - sy) - (ax[:, 0] - sx) * (ay[:, 2] - sy)) / area[ti]
+        l0 = ((ax1 - sx) * (ay2 - sy) - (ax2 - sx) * (ay1 - sy)) / at
+        l1 = ((ax2 - sx) * (ay0 - sy) - (ax0 - sx) * (ay2 - sy)) / at
         l2 = 1.0 - l0 - l1
         inside = (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
         if not inside.any():

@@ -114,6 +114,13 @@ def test_nothing_below_the_top_imports_it():
     assert _offenders(PACKAGES, TOP, allow=TOP) == []
 
 
+def test_only_the_studio_server_imports_the_web_framework():
+    # The studio's session, corrections and views are a library; its web server alone
+    # needs aiohttp, and only `autosweep studio` imports it.
+    assert _offenders(PACKAGES, ("aiohttp",), allow=("autosweep_cad.pipeline.studio.server",)) == []
+    assert "aiohttp" in IMPORTS["autosweep_cad.pipeline.studio.server"]
+
+
 def test_the_contract_stands_on_the_base_alone():
     # The graph package imports no side; its one reach into OpenCascade is the curve
     # evaluation of graph/axis.py (the rules must judge the curve the kernel sweeps).

@@ -12,7 +12,7 @@ import pytest
 
 from autosweep_cad.cli import main
 from autosweep_cad.errors import ExitCode
-from autosweep_cad.pipeline.run import _name
+from autosweep_cad.pipeline.run import model_name
 from autosweep_cad.staging import staged_dir, write_bytes_atomic
 from tests.helpers import ROOT
 
@@ -42,37 +42,37 @@ def umask():
     + ["download", "image_1", "photo-2", "img_1", "Frame_0001", "pic-3_4", "image12"],
 )
 def test_a_generic_stem_takes_the_folder_name(tmp_path, stem):
-    assert _name(tmp_path / "mug" / f"{stem}.jpg") == "mug"
+    assert model_name(tmp_path / "mug" / f"{stem}.jpg") == "mug"
 
 
 @pytest.mark.parametrize("stem", ["IMG_1234", "img_1234", "IMG_20240101_123456", "DSC01234", "PXL_20240101_123456789"])
 def test_a_camera_roll_name_stays(tmp_path, stem):
-    assert _name(tmp_path / "mug" / f"{stem}.jpg") == stem
+    assert model_name(tmp_path / "mug" / f"{stem}.jpg") == stem
 
 
 @pytest.mark.parametrize("stem", ["teapot", "imagery", "photos_of_mug", "my_image"])
 def test_a_telling_stem_stays(tmp_path, stem):
-    assert _name(tmp_path / "mug" / f"{stem}.jpg") == stem
+    assert model_name(tmp_path / "mug" / f"{stem}.jpg") == stem
 
 
 @pytest.mark.parametrize("folder", ["2457bd208e12900", "coffee-mug", "tasse_café", "a" * 65])
 def test_an_unusable_folder_keeps_the_stem(tmp_path, folder):
-    assert _name(tmp_path / folder / "image.jpg") == "image"
-    assert _name(tmp_path / folder / "photo-2.jpg") == "model"  # the stem is no valid name either
+    assert model_name(tmp_path / folder / "image.jpg") == "image"
+    assert model_name(tmp_path / folder / "photo-2.jpg") == "model"  # the stem is no valid name either
 
 
 def test_the_name_is_a_valid_part_graph_name(tmp_path):
     # The graph's identifier rule is ASCII and at most 64 characters (str.isidentifier is neither).
-    assert _name(tmp_path / "x" / "café.jpg") == "model"
-    assert _name(tmp_path / "x" / f"{'a' * 65}.jpg") == "model"
-    assert _name(tmp_path / "x" / f"{'a' * 64}.jpg") == "a" * 64
+    assert model_name(tmp_path / "x" / "café.jpg") == "model"
+    assert model_name(tmp_path / "x" / f"{'a' * 65}.jpg") == "model"
+    assert model_name(tmp_path / "x" / f"{'a' * 64}.jpg") == "a" * 64
 
 
 def test_a_relative_photo_path_uses_its_folder(tmp_path, monkeypatch):
     (tmp_path / "mug").mkdir()
     monkeypatch.chdir(tmp_path / "mug")
-    assert _name(Path("image.jpg")) == "mug"
-    assert _name(Path("..") / "mug" / "image.jpg") == "mug"
+    assert model_name(Path("image.jpg")) == "mug"
+    assert model_name(Path("..") / "mug" / "image.jpg") == "mug"
 
 
 def test_run_names_the_model_after_the_folder_and_writes_plain_modes(tmp_path, umask):

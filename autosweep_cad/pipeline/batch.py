@@ -10,6 +10,16 @@ Inputs
     stands for its photos and its scene sub-folders (so an ``autosweep synth`` set is one
     INPUT). Folders are not searched deeper than that.
 
+Boxes
+    A list's line may end with a box, ``photos/a.jpg 10,20,200,300``: as ``autosweep run
+    --box``, only the object inside it is modeled. The last word of a line is its box when
+    it holds a comma and no path separator and its suffix names no photo or list, unless
+    the whole line names a file that exists (so paths with spaces keep working). A box
+    that is not four integers, is inverted or is under 8 px a side refuses the batch,
+    naming the list's line; one that reaches outside its photo fails that photo alone. A
+    photo listed with two boxes is two photos (``mug``, ``mug-2``); a box after a folder
+    holds for each of its photos.
+
 Names and masks
     A photo's *name* is its file stem, or its folder's name when the stem is ``image``
     (the scene layout). The masks of a photo are, in this order: with ``--masks-root DIR``,
@@ -25,8 +35,9 @@ Outputs
     the photo's report line, written last, after every output is in place.
     ``OUT/batch.jsonl`` gets one JSON line per photo as it finishes: ``input``,
     ``status`` (``ok``, ``no_part``, ``error``), ``message`` (one line), ``seconds``,
-    ``parts``, and ``out``, ``masks``, ``attempts``, ``rss_mb`` (the worker's peak
-    resident memory after the photo) and ``worker`` (its process id).
+    ``parts``, and ``out``, ``masks``, ``box`` (``[x0, y0, x1, y1]`` or null),
+    ``attempts``, ``rss_mb`` (the worker's peak resident memory after the photo) and
+    ``worker`` (its process id).
 
 Failures
     A bad photo is reported and the others go on. A worker that dies is replaced (Dask's
@@ -50,15 +61,16 @@ import re
 import shutil
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from enum import Enum
 from pathlib import Path
 from typing import Any
 
 from autosweep_cad.errors import AutosweepError, BadInputError, NothingFoundError
 from autosweep_cad.staging import check_output_dir, write_text_atomic
+from recognition.masks import Box
 
 __all__ = [
     "DONE",
@@ -113,6 +125,18 @@ class PhotoJob:
     masks: str | None
     name: str
     missing_masks: str | None = None  #: set when --masks-root has nothing for this photo
+    box: Box | None = None  #: the list's box for this photo (``autosweep run --box``)
+
+
+def _box_list(box: Box | None) -> list[int] | None:
+    """A box as a report line holds it."""
+    return None if box is None else [box.x0, box.y0, box.x1, box.y1]
+
+
+def _key(photo: str, box: object) -> tuple[str, tuple]:
+    """A photo and its box (a report line's ``[x0, y0, x1, y1]`` or None): what a photo is
+    to the batch, since one photo may be listed with several boxes."""
+    return photo, tuple(box) if isinstance(box, list) else ()
 
 
 @dataclass(frozen=True)
@@ -147,25 +171,43 @@ def _scene_photo(folder: Path) -> Path | None:
     return None
 
 
-def _read_list(path: Path) -> list[Path]:
+def _listed_box(line: str, folder: Path, where: str) -> tuple[Path, Box | None]:
+    """A list line's path and the box it ends with, if any (see the module docstring).
+
+    A path may hold spaces (``photos/x y.png``), so the box is only a last word that no
+    photo's name could be: it holds a comma and no path separator, and its suffix names
+    no photo or list; a line naming an existing file keeps every word as its path."""
+    words = line.rsplit(None, 1)
+    whole = Path(line) if Path(line).is_absolute() else folder / line
+    if len(words) < 2 or whole.exists():
+        return whole, None
+    head, last = words
+    suffix = Path(last).suffix.lower()
+    if "," not in last or "/" in last or "\\" in last or suffix in PHOTO_SUFFIXES | LIST_SUFFIXES:
+        return whole, None
+    p = Path(head)
+    return (p if p.is_absolute() else folder / p), Box.parse(last, where=f"{where} box")
+
+
+def _read_list(path: Path) -> list[tuple[Path, Box | None]]:
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise BadInputError(str(path), f"cannot read the list of photos ({err})") from err
     out = []
-    for line in text.splitlines():
+    for n, line in enumerate(text.splitlines(), 1):
         line = line.strip()
         if line and not line.startswith("#"):
-            p = Path(line)
-            out.append(p if p.is_absolute() else path.parent / p)
+            out.append(_listed_box(line, path.parent, f"{path}:{n}:"))
     return out
 
 
-def _expand(item: Path, *, listed: bool) -> list[Path]:
+def _expand(item: Path, *, listed: bool, box: Box | None = None) -> list[tuple[Path, Box | None]]:
+    """An INPUT (or a list's line, ``listed``) as its photos, each with its box."""
     if item.is_dir():
         scene = _scene_photo(item)
         if scene is not None:
-            return [scene]
+            return [(scene, box)]
         found = []
         for p in sorted(item.iterdir()):
             if p.name.startswith("."):
@@ -176,15 +218,15 @@ def _expand(item: Path, *, listed: bool) -> list[Path]:
                 found.append(s)
         if not found and not listed:
             raise BadInputError(str(item), "holds no photos (JPEG, PNG, WebP, TIFF, BMP) and no scene folders")
-        return found
+        return [(p, box) for p in found]
     if not listed and not item.exists():
         raise BadInputError(str(item), "no such file or folder")
     if item.suffix.lower() in LIST_SUFFIXES and item.is_file() and not listed:
-        photos: list[Path] = []
-        for p in _read_list(item):
-            photos.extend(_expand(p, listed=True))
+        photos: list[tuple[Path, Box | None]] = []
+        for p, listed_box in _read_list(item):
+            photos.extend(_expand(p, listed=True, box=listed_box))
         return photos
-    return [item]  # a missing listed photo is reported on its own line
+    return [(item, box)]  # a missing listed photo is reported on its own line
 
 
 def _masks_for(photo: Path, masks_root: Path | None) -> tuple[Path | None, str | None]:
@@ -201,22 +243,25 @@ def _masks_for(photo: Path, masks_root: Path | None) -> tuple[Path | None, str |
     return None, None
 
 
-def find_photos(inputs: Sequence[Path], masks_root: Path | None = None) -> list[tuple[Path, Path | None, str | None]]:
-    """Expand INPUTs into (photo, masks or None, why masks are missing or None), in order,
-    each photo once. Raises BadInputError for an INPUT that does not exist or holds nothing."""
+def find_photos(
+    inputs: Sequence[Path], masks_root: Path | None = None
+) -> list[tuple[Path, Path | None, str | None, Box | None]]:
+    """Expand INPUTs into (photo, masks or None, why masks are missing or None, its list's
+    box or None), in order, each photo and box once. Raises BadInputError for an INPUT that
+    does not exist or holds nothing, and for a listed box that is malformed."""
     if masks_root is not None and not Path(masks_root).is_dir():
         raise BadInputError(str(masks_root), "--masks-root must be a folder")
-    seen: set[Path] = set()
+    seen: set[tuple[Path, Box | None]] = set()
     out = []
     for item in inputs:
-        for photo in _expand(Path(item), listed=False):
+        for photo, box in _expand(Path(item), listed=False):
             photo = photo.absolute()
             key = Path(os.path.normpath(photo))
-            if key in seen:
+            if (key, box) in seen:
                 continue
-            seen.add(key)
+            seen.add((key, box))
             masks, why = _masks_for(key, None if masks_root is None else Path(masks_root).absolute())
-            out.append((key, masks, why))
+            out.append((key, masks, why, box))
     if not out:
         raise BadInputError(", ".join(map(str, inputs)) or "INPUT", "no photos found")
     return out
@@ -237,12 +282,12 @@ def _read_marker(folder: Path) -> dict[str, Any] | None:
 
 
 def plan_jobs(
-    photos: list[tuple[Path, Path | None, str | None]], out: Path, *, resume: bool
+    photos: list[tuple[Path, Path | None, str | None, Box | None]], out: Path, *, resume: bool
 ) -> tuple[list[PhotoJob], list[dict[str, Any]]]:
     """Give every photo its folder under ``out``; returns (jobs to run, records of photos
     already complete). With ``resume`` a photo whose folder has a completion marker is
     complete; its folder keeps its name, and no other photo takes a folder with a marker."""
-    done: dict[str, tuple[str, dict[str, Any]]] = {}
+    done: dict[tuple[str, tuple], tuple[str, dict[str, Any]]] = {}
     taken: set[str] = {REPORT.casefold(), LOCK.casefold()}
     if out.is_dir():
         for d in out.iterdir():
@@ -250,11 +295,12 @@ def plan_jobs(
                 taken.add(d.name.casefold())  # never write through a link or over a file
             elif (rec := _read_marker(d)) is not None:
                 taken.add(d.name.casefold())
-                done.setdefault(rec["input"], (d.name, rec))
+                done.setdefault(_key(rec["input"], rec.get("box")), (d.name, rec))
     jobs, complete = [], []
-    for photo, masks, why in photos:
-        if resume and str(photo) in done:
-            complete.append(done[str(photo)][1])
+    for photo, masks, why, box in photos:
+        job = PhotoJob(str(photo), None if masks is None else str(masks), "", why, box)
+        if resume and (key := _key(job.photo, _box_list(box))) in done:
+            complete.append(done[key][1])
             continue
         base = safe_name(_photo_name(photo))
         name, k = base, 1
@@ -264,7 +310,7 @@ def plan_jobs(
         taken.add(name.casefold())
         if (out / name).resolve().parent != out.resolve():  # safe_name makes this impossible
             raise BadInputError(str(photo), f"output folder '{name}' would lie outside {out}")
-        jobs.append(PhotoJob(str(photo), None if masks is None else str(masks), name, why))
+        jobs.append(replace(job, name=name))
     return jobs, complete
 
 
@@ -286,20 +332,26 @@ def process_photo(job: PhotoJob, out: str, options: RunOptions, attempt: int = 1
     """
     t0 = time.perf_counter()
     folder = Path(out) / job.name
-    record: dict[str, Any] = {"input": job.photo, "masks": job.masks, "out": job.name, "attempts": attempt}
+    record: dict[str, Any] = {
+        "input": job.photo,
+        "masks": job.masks,
+        "box": _box_list(job.box),
+        "out": job.name,
+        "attempts": attempt,
+    }
     try:
         if job.missing_masks:
             raise BadInputError("", job.missing_masks)
         if job.masks is not None:
             from autosweep_cad.pipeline.run import run_with_masks
 
-            result = run_with_masks(Path(job.photo), Path(job.masks), folder, **options.as_kwargs())
+            result = run_with_masks(Path(job.photo), Path(job.masks), folder, box=job.box, **options.as_kwargs())
         else:
             try:
                 from autosweep_cad.pipeline.run import run_photo  # the fully automatic run, once recognition exists
             except ImportError as err:
                 raise BadInputError("", NO_RECOGNITION) from err
-            result = run_photo(Path(job.photo), folder, **options.as_kwargs())
+            result = run_photo(Path(job.photo), folder, box=job.box, **options.as_kwargs())
         parts = len(result.graph.parts)
         focal = f"focal {result.focal_px:.0f} px {result.focal_from}"
         warns = list(result.warnings)
@@ -357,38 +409,93 @@ def _remove_stale_stages(out: Path, names: set[str]) -> None:
             shutil.rmtree(d, ignore_errors=True)
 
 
-@contextmanager
-def _client(workers: int, scheduler: str | None, debug: bool) -> Iterator[Any]:
+def _dask() -> Any:
     try:
         import dask
-        from distributed import Client, LocalCluster
+
+        # Its configuration defaults, before any dask.config.set: a set() that adds the
+        # first "distributed" keys would take them all away when it is undone.
+        import distributed  # noqa: F401
     except ImportError as err:
         raise AutosweepError("batch", "needs Dask: pip install 'autosweep-cad[batch]'") from err
+    return dask
+
+
+def _local_cluster(workers: int, debug: bool) -> tuple[Any, Any]:
+    """A local cluster of warm single-threaded workers, and its client."""
+    from distributed import Client, LocalCluster
+
+    from autosweep_cad.pipeline.warm import WarmWorker
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",  # no fixed port to collide on, and no dashboard
+        scheduler_kwargs={"dashboard": False},
+        silence_logs=logging.DEBUG if debug else logging.ERROR,
+        # Each worker (and a nanny's replacement) warms up before it registers, so no
+        # photo waits for the CAD kernel's import (autosweep_cad.pipeline.warm).
+        plugins=(WarmWorker(),),
+    )
+    try:
+        return cluster, Client(cluster)
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def _remote_client(scheduler: str) -> Any:
+    from distributed import Client
+
+    from autosweep_cad.pipeline.warm import WarmWorker
+
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise BadInputError("--scheduler", f"cannot reach {scheduler} ({type(err).__name__}: {err})") from err
+    client.register_plugin(WarmWorker())  # on its workers now, and on any that join later
+    return client
+
+
+@contextmanager
+def _client(workers: int, scheduler: str | None, debug: bool, *, early: bool) -> Iterator[Callable[[], Any]]:
+    """A function that returns the batch's Dask client, starting or waiting for it.
+
+    With ``early``, a local cluster starts at once in a thread, so that its workers
+    start and warm up while the caller lists and plans the inputs; otherwise (and for an
+    existing cluster, ``scheduler``) on the first call. Closed on exit."""
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    dask = _dask()
     if not debug:
         logging.getLogger("distributed").setLevel(logging.ERROR)
-    if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise BadInputError("--scheduler", f"cannot reach {scheduler} ({type(err).__name__}: {err})") from err
-        with client:
-            yield client
-        return
     # Worker deaths are retried by the driver (once), so the scheduler gives up at the
     # first; one task per worker keeps a death from blaming a photo that was only queued.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}):
-        with (
-            LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",  # no fixed port to collide on, and no dashboard
-                scheduler_kwargs={"dashboard": False},
-                silence_logs=logging.DEBUG if debug else logging.ERROR,
-            ) as cluster,
-            Client(cluster) as client,
-        ):
-            yield client
+    local = {"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}
+    with dask.config.set(local if scheduler is None else {}), ThreadPoolExecutor(1) as pool:
+        started: list[Future] = []
+
+        def start() -> tuple[Any, Any]:
+            if scheduler is not None:
+                return None, _remote_client(scheduler)
+            return _local_cluster(workers, debug)
+
+        def get() -> Any:
+            if not started:
+                started.append(pool.submit(start))
+            return started[0].result()[1]
+
+        if early and scheduler is None:
+            started.append(pool.submit(start))
+        try:
+            yield get
+        finally:
+            if started and started[0].exception() is None:  # waits for a start under way
+                cluster, client = started[0].result()
+                client.close()
+                if cluster is not None:
+                    cluster.close()
 
 
 def _worker_died(err: BaseException) -> bool:
@@ -415,6 +522,30 @@ def run_batch(
         raise BadInputError("--workers", f"must be 1..256 (got {workers})")
     t0 = time.perf_counter()
     out = check_output_dir(Path(out)).absolute()
+    # A local cluster starts while the inputs are listed, unless an error is already sure
+    # (a missing INPUT or --masks-root, an OUT holding a batch): that one comes at once.
+    early = (
+        all(Path(i).exists() for i in inputs)
+        and (masks_root is None or Path(masks_root).is_dir())
+        and (resume or not (out / REPORT).exists())
+    )
+    with _client(workers, scheduler, debug, early=early) as client:
+        return _run_batch(
+            inputs, out, client, masks_root=masks_root, resume=resume, options=options, t0=t0, progress=progress
+        )
+
+
+def _run_batch(
+    inputs: Sequence[Path],
+    out: Path,
+    client: Callable[[], Any],
+    *,
+    masks_root: Path | None,
+    resume: bool,
+    options: RunOptions,
+    t0: float,
+    progress: bool,
+) -> BatchResult:
     photos = find_photos(inputs, masks_root)
     if not resume and (out / REPORT).exists():
         raise BadInputError(
@@ -431,20 +562,11 @@ def run_batch(
         records = list(complete)
         n_workers = 0
         if jobs:
-            done, n_workers = _run_jobs(
-                jobs,
-                out,
-                options,
-                workers=workers,
-                scheduler=scheduler,
-                progress=progress,
-                debug=debug,
-                already=len(complete),
-            )
+            done, n_workers = _run_jobs(jobs, out, options, client, progress=progress, already=len(complete))
             records += done
         _remove_stale_stages(out, names)
-    order = {str(p): i for i, (p, _, _) in enumerate(photos)}
-    records.sort(key=lambda r: order.get(r["input"], len(order)))
+    order = {_key(str(p), _box_list(b)): i for i, (p, _, _, b) in enumerate(photos)}
+    records.sort(key=lambda r: order.get(_key(r["input"], r.get("box")), len(order)))
     return BatchResult(records=records, skipped=len(complete), seconds=time.perf_counter() - t0, workers=n_workers)
 
 
@@ -464,6 +586,7 @@ def _failure_record(job: PhotoJob, attempt: int, err: BaseException) -> dict[str
     return {
         "input": job.photo,
         "masks": job.masks,
+        "box": _box_list(job.box),
         "out": None,
         "attempts": attempt,
         "status": Status.ERROR.value,
@@ -478,19 +601,23 @@ def _run_jobs(
     jobs: list[PhotoJob],
     out: Path,
     options: RunOptions,
+    get_client: Callable[[], Any],
     *,
-    workers: int,
-    scheduler: str | None,
     progress: bool,
-    debug: bool,
     already: int,
 ) -> tuple[list[dict[str, Any]], int]:
     from distributed import as_completed
     from tqdm import tqdm
 
+    from autosweep_cad.pipeline.warm import WarmWorker
+
     records: list[dict[str, Any]] = []
     failed = 0
-    with _client(workers, scheduler, debug) as client, open(out / REPORT, "a", encoding="utf-8") as report:
+    client = get_client()
+    if any(j.masks is None and not j.missing_masks for j in jobs):
+        # Photos without masks: every worker loads the networks too, before the first photo.
+        client.register_plugin(WarmWorker(recognition=True))
+    with open(out / REPORT, "a", encoding="utf-8") as report:
         n_workers = len(client.scheduler_info().get("workers", {}))
         bar = tqdm(
             total=len(jobs) + already,

@@ -111,13 +111,19 @@ def model_features(
 
 
 def confidence(
-    graph: PartGraph, masks: MaskSet, sources: Mapping[str, tuple[str, ...]], scores: Mapping[str, float] | None
+    graph: PartGraph,
+    masks: MaskSet,
+    sources: Mapping[str, tuple[str, ...]],
+    scores: Mapping[str, float] | None,
+    *,
+    seen: np.ndarray | None = None,
 ) -> Confidence:
-    """The calibrated confidences of a recognized model (its graph must have a camera)."""
+    """The calibrated confidences of a recognized model (its graph must have a camera).
+    ``seen``: :func:`~autosweep_cad.pipeline.preview.parts_seen` of the graph, when known."""
     from autosweep_cad.pipeline.preview import part_silhouettes
 
     cal = _calibration()
-    silhouettes = part_silhouettes(graph)
+    silhouettes = part_silhouettes(graph, seen=seen)
     feats = part_features(graph, masks, sources, scores, silhouettes)
     parts = {name: _logistic(cal["part"]["weights"], f) for name, f in feats.items()}
     model = _logistic(cal["model"]["weights"], model_features(masks, parts, sources, silhouettes))

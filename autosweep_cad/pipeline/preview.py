@@ -13,6 +13,7 @@ Both are deterministic: the same graph and photo give the same pixels.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -34,12 +35,17 @@ __all__ = [
     "legend_rows",
     "model_silhouette",
     "overlay",
+    "part_silhouettes",
+    "parts_seen",
     "preview",
     "render_graph",
     "write_preview",
 ]
 
 DEFAULT_COLOR = "#B4B4B4"
+#: Held while text is laid out or drawn: a run draws its overlay and its preview in two
+#: threads, and a FreeType face must not be used by two at once.
+_TEXT = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -153,16 +159,27 @@ def model_silhouette(graph: PartGraph, camera: Camera | None = None) -> np.ndarr
     return r.hit
 
 
-def part_silhouettes(graph: PartGraph, camera: Camera | None = None) -> dict[str, np.ndarray]:
-    """Part name -> (H, W) bool: where that part is the nearest surface through ``camera``
-    (default: the graph's own), as a mask of the photo shows it (occluded parts lose
-    what is in front of them)."""
+def parts_seen(graph: PartGraph, camera: Camera | None = None) -> np.ndarray:
+    """(H, W) int: the part (its index in ``graph.parts``) each pixel sees through
+    ``camera`` (default: the graph's own), -1 where none. One rasterization serves the
+    confidence (:func:`part_silhouettes`) and the overlay (:func:`overlay`)."""
     camera = camera or graph.camera
     if camera is None:
         raise ValueError("the graph has no camera")
     scene, _, r = _rasterize_graph(graph, camera)
-    owner = np.where(r.hit, scene.part_of_face[np.maximum(r.face, 0)], -1)
-    return {name: owner == i for i, name in enumerate(scene.names)}
+    owner = np.full(r.face.shape, -1)
+    owner[r.hit] = scene.part_of_face[r.face[r.hit]]
+    return owner
+
+
+def part_silhouettes(
+    graph: PartGraph, camera: Camera | None = None, *, seen: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """Part name -> (H, W) bool: where that part is the nearest surface through ``camera``
+    (default: the graph's own), as a mask of the photo shows it (occluded parts lose
+    what is in front of them). ``seen``: :func:`parts_seen` of the graph, when known."""
+    owner = parts_seen(graph, camera) if seen is None else seen
+    return {name: owner == i for i, name in enumerate(graph.names)}
 
 
 # --- overlay.png ----------------------------------------------------------------------------
@@ -242,16 +259,6 @@ def _hatch(out: np.ndarray, mask: np.ndarray, rgb, period: float, width: float, 
     shade = np.clip(1.0 - np.abs(u - period / 2 - width / 2 - 0.5), 0, 1) * inside
     _paint(out[box], 0.5 * shade, HALO_RGB)
     _paint(out[box], 0.9 * stripe, rgb)
-
-
-def _parts_seen(graph: PartGraph) -> np.ndarray:
-    """(H, W) int: the part each pixel of the graph's camera sees, -1 where none."""
-    if graph.camera is None:
-        raise ValueError("the graph has no camera")
-    scene, _, r = _rasterize_graph(graph, graph.camera)
-    owner = np.full(r.face.shape, -1)
-    owner[r.hit] = scene.part_of_face[r.face[r.hit]]
-    return owner
 
 
 def _mask_colour(mask: np.ndarray, owner: np.ndarray) -> int | None:
@@ -389,6 +396,7 @@ def overlay(
     *,
     confidences: Mapping[str, float] | None = None,
     legend: bool = True,
+    seen: np.ndarray | None = None,
 ) -> np.ndarray:
     """The photo with the masks and the model's outline drawn over it, and a legend.
 
@@ -396,12 +404,13 @@ def overlay(
     hatched (``/`` bodies, ``\\`` profiles) in the colour of the part that covers it most,
     so the photo's own colours stay readable. The model's silhouette outline is bright
     green on a dark halo. The legend lists each part: its colour, name, kind and its
-    confidence from ``confidences`` (part name -> 0..1; ``—`` when absent).
+    confidence from ``confidences`` (part name -> 0..1; ``—`` when absent). ``seen``:
+    :func:`parts_seen` of the graph, when known.
     """
     from PIL import Image
 
     k = _scale(photo.shape)
-    owner = _parts_seen(graph)
+    owner = parts_seen(graph) if seen is None else seen
     sil = owner >= 0
     out = photo[..., :3].astype(float)
     busy = sil.copy()
@@ -415,7 +424,8 @@ def overlay(
     img = Image.fromarray(np.round(np.clip(out, 0, 255)).astype(np.uint8))
     if legend:
         colours = [PART_RGB[i % len(PART_RGB)] for i in range(len(graph.parts))]
-        _draw_legend(img, legend_rows(graph, confidences), colours, busy)
+        with _TEXT:
+            _draw_legend(img, legend_rows(graph, confidences), colours, busy)
     return np.asarray(img)
 
 
@@ -446,7 +456,8 @@ def _caption(tile: np.ndarray, text: str) -> np.ndarray:
 
     img = Image.fromarray(tile)
     size = max(9, round(tile.shape[0] / 32))
-    ImageDraw.Draw(img).text((size // 2, size // 2), text, fill=(90, 90, 90), font=_font(size))
+    with _TEXT:
+        ImageDraw.Draw(img).text((size // 2, size // 2), text, fill=(90, 90, 90), font=_font(size))
     return np.asarray(img)
 
 

@@ -3,6 +3,9 @@
 Two entries, one path: :func:`run_photo` segments the photo with GeoNet
 (:mod:`recognition.vision.segment`) and :func:`run_with_masks` reads the user's masks; both then
 model, build and write the same files (the masks used, in ``OUT/masks/``, included).
+A ``box`` (``--box``) narrows either to the object inside it: the network segments a crop
+around it, or the given masks are picked by it (:meth:`recognition.masks.MaskSet.within`);
+modeling then sees the whole photo, as without a box.
 """
 
 from __future__ import annotations
@@ -22,10 +25,18 @@ import numpy as np
 from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.solids.build import Model
 from autosweep_cad.staging import check_output_dir, staged_dir
-from recognition.masks import MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
+from recognition.masks import Box, MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
 from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
 
-__all__ = ["run_photo", "run_with_masks", "segmenter", "trajectory_classifier"]
+__all__ = [
+    "build_and_write",
+    "fit_mask_set",
+    "model_name",
+    "run_photo",
+    "run_with_masks",
+    "segmenter",
+    "trajectory_classifier",
+]
 
 
 @lru_cache(maxsize=2)
@@ -39,7 +50,8 @@ def segmenter(refine: bool = True):
 @lru_cache(maxsize=1)
 def trajectory_classifier():
     """The shipped straight/curved LeNet, loaded once per process."""
-    from recognition.vision.trajectory_class import TrajectoryClassifier
+    # The numpy forward pass of the LeNet: no torch import for a run on given masks.
+    from recognition.vision.trajectory_infer import TrajectoryClassifier
 
     return TrajectoryClassifier()
 
@@ -67,7 +79,7 @@ _CAMERA_ROLL = re.compile(r"img[_-]?[0-9]{4}[0-9_-]*", re.IGNORECASE)
 _GRAPH_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 
 
-def _name(photo: Path) -> str:
+def model_name(photo: Path) -> str:
     """The model's name: the photo's stem, or its folder's name when the stem is a generic
     one and the folder's name is a valid name; ``model`` when the stem is not one."""
     photo = Path(os.path.abspath(photo))
@@ -78,28 +90,33 @@ def _name(photo: Path) -> str:
     return stem if _GRAPH_NAME.fullmatch(stem) else "model"
 
 
-def _fit(image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg) -> tuple[FittedParts, str | None]:
+def fit_mask_set(
+    image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg
+) -> tuple[FittedParts, str | None]:
     """The modeling stage's fit (no CAD kernel needed), and where its focal came from."""
     focal, source = _focal(image, photo, focal_px, fov_deg)
     return fit_parts(mask_set, focal_px=focal, classifier=trajectory_classifier()), source
 
 
 def _graph(fit: FittedParts, source: str | None, photo: Path, size_mm: float) -> ModelingResult:
-    result = graph_from_fit(fit, size_mm=size_mm, name=_name(photo))
+    result = graph_from_fit(fit, size_mm=size_mm, name=model_name(photo))
     return result if source is None else replace(result, focal_from=source)
 
 
 def _trusted(
     model: Model, masks: MaskSet, sources: dict, scores: dict | None, min_confidence: float | None
-) -> tuple[Model, dict[str, float], list[str]]:
+) -> tuple[Model, dict[str, float], list[str], np.ndarray]:
     """The model with its calibrated confidences in its graph (:mod:`.confidence`), less
     the parts under ``min_confidence`` and those hanging from them; the part confidences;
-    and the warnings that say what was dropped, or that the model is probably wrong.
+    the warnings that say what was dropped, or that the model is probably wrong; and the
+    part each pixel of the photo sees (:func:`~.preview.parts_seen`, for the overlay).
     Raises NothingFoundError (nothing written yet) when no part is left."""
     from autosweep_cad.pipeline.confidence import LOW_CONFIDENCE, confidence
+    from autosweep_cad.pipeline.preview import parts_seen
 
     graph = model.graph
-    conf = confidence(graph, masks, sources, scores)
+    seen = parts_seen(graph)
+    conf = confidence(graph, masks, sources, scores, seen=seen)
     warnings: list[str] = []
     if min_confidence is not None:
         gone: set[str] = set()
@@ -119,7 +136,8 @@ def _trusted(
             )
         if gone:
             graph = replace(graph, parts=tuple(p for p in graph.parts if p.name not in gone))
-            conf = confidence(graph, masks, sources, scores)
+            seen = parts_seen(graph)
+            conf = confidence(graph, masks, sources, scores, seen=seen)
     parts = tuple(
         replace(p, confidence=round(conf.parts[p.name], 4) if p.name in conf.parts else None) for p in graph.parts
     )
@@ -127,10 +145,23 @@ def _trusted(
     built = tuple(replace(bp, part=graph.part(bp.name)) for bp in model.parts if bp.name in graph.names)
     if conf.model < LOW_CONFIDENCE:
         warnings.append(f"low confidence ({conf.model:.2f}): the model may not match the photo; see overlay.png")
-    return Model(graph=graph, parts=built), conf.parts, warnings
+    return Model(graph=graph, parts=built), conf.parts, warnings, seen
 
 
-def _build_and_write(
+def _write_overlay(
+    image: np.ndarray, graph, mask_set: MaskSet, confidences: dict[str, float], seen: np.ndarray, stage: Path
+) -> None:
+    """``overlay.png``: the masks and the model's outline over the photo."""
+    from PIL import Image
+
+    from autosweep_cad.pipeline.preview import overlay
+
+    masks_drawn = [(i.cls.value, i.mask) for i in mask_set.instances]
+    drawn = overlay(image, graph, masks_drawn, confidences=confidences, seen=seen)
+    Image.fromarray(drawn).save(stage / "overlay.png", compress_level=1)
+
+
+def build_and_write(
     image: np.ndarray,
     mask_set: MaskSet,
     result: ModelingResult,
@@ -141,24 +172,27 @@ def _build_and_write(
     print_options=None,
     min_confidence: float | None = None,
 ) -> ModelingResult:
-    from PIL import Image
+    from concurrent.futures import Future, ThreadPoolExecutor
 
     from autosweep_cad.files.export import write_into
-    from autosweep_cad.pipeline.preview import overlay, write_preview
+    from autosweep_cad.pipeline.preview import write_preview
     from autosweep_cad.solids.build import build_what_builds
 
     t2 = time.perf_counter()
     model, dropped = build_what_builds(result.graph)
-    model, confidences, trust = _trusted(model, mask_set, result.sources, scores, min_confidence)
+    model, confidences, trust, seen = _trusted(model, mask_set, result.sources, scores, min_confidence)
     result = replace(result, graph=model.graph, warnings=(*result.warnings, *dropped, *trust))
     t3 = time.perf_counter()
-    with staged_dir(out, whole=("masks",)) as stage:
+    # The two pictures are numpy and zlib work, which mostly runs outside the GIL: drawn in
+    # two threads beside the CAD files, they take the second core. Each thread writes its
+    # own file, so the files are those of a run in one thread, byte for byte.
+    with staged_dir(out, whole=("masks",)) as stage, ThreadPoolExecutor(2) as pool:
+        pictures: list[Future[Any]] = [
+            # preview.png: the model from the photo's camera and a 3/4 view
+            pool.submit(write_preview, result.graph, stage),
+            pool.submit(_write_overlay, image, result.graph, mask_set, confidences, seen, stage),
+        ]
         write_into(model, stage, photo=image)  # model.glb textured from the photo
-        masks_drawn = [(i.cls.value, i.mask) for i in mask_set.instances]
-        Image.fromarray(overlay(image, result.graph, masks_drawn, confidences=confidences)).save(
-            stage / "overlay.png", compress_level=1
-        )
-        write_preview(result.graph, stage)  # preview.png: the model from the photo's camera and a 3/4 view
         write_masks(mask_set, stage / "masks")
         if scores is not None:
             # Beside masks/, not in it: masks/ stays a valid --masks folder.
@@ -169,6 +203,8 @@ def _build_and_write(
             from autosweep_cad.solids.printing import prepare_print
 
             thin = list(prepare_print(result.graph, stage / "print", print_options).thin)
+        for job in pictures:
+            job.result()
     t4 = time.perf_counter()
     seconds = {**seconds, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
     return replace(result, seconds=seconds, warnings=(*result.warnings, *thin))
@@ -184,29 +220,32 @@ def run_with_masks(
     size_mm: float = 100.0,
     print_options=None,
     min_confidence: float | None = None,
+    box: Box | None = None,
+    overlap_imports: bool = False,
 ) -> ModelingResult:
     """Photo + masks -> part graph -> CAD files in ``out`` (nothing written on failure).
 
     ``print_options`` (:class:`autosweep_cad.solids.printing.PrintOptions`) also writes the
     print files of ``autosweep print`` into ``out/print/``. ``min_confidence`` drops the
-    parts whose calibrated confidence is below it (NothingFoundError when none is left). Returns the modeling result,
-    its ``seconds`` extended to every stage of the run.
+    parts whose calibrated confidence is below it (NothingFoundError when none is left). ``box`` keeps
+    the masks that lie mostly inside it, clipped to it (BadInputError when it reaches outside the photo,
+    NothingFoundError when no body mask is left). ``overlap_imports`` (the CLI's cold
+    start): read and fit in a worker process while this one imports build123d, when it is
+    not imported yet. Returns the modeling result, its ``seconds`` extended to every
+    stage of the run.
     """
-    t0 = time.perf_counter()
+    import sys
+
     check_output_dir(out)
-    image = load_photo(photo)
-    mask_set = read_masks(masks, shape=image.shape[:2])
-    if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
-        raise MaskError(
-            str(masks),
-            f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}",
-        )
-    seconds = {"read": time.perf_counter() - t0}
-    result = _graph(*_fit(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg), photo, size_mm)
-    return _build_and_write(
+    kw: dict[str, Any] = {"focal_px": focal_px, "fov_deg": fov_deg, "box": box}
+    if overlap_imports and "build123d" not in sys.modules:
+        image, mask_set, fit, source, seconds = beside_cad(fit_masks, photo, masks, **kw)
+    else:
+        image, mask_set, fit, source, seconds = fit_masks(photo, masks, **kw)
+    return build_and_write(
         image,
         mask_set,
-        result,
+        _graph(fit, source, photo, size_mm),
         out,
         scores=None,
         seconds=seconds,
@@ -215,9 +254,32 @@ def run_with_masks(
     )
 
 
-def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg):
+def fit_masks(photo: Path, masks: Path, *, focal_px, fov_deg, box: Box | None = None):
+    """The modeling half of :func:`run_with_masks`, writing nothing and needing neither
+    torch nor the CAD kernel: the photo, its checked masks (those inside ``box``), the
+    fitted parts, where the focal came from, stage seconds."""
+    t0 = time.perf_counter()
+    image = load_photo(photo)
+    if box is not None:
+        box.check_inside(image.shape[1], image.shape[0])
+    mask_set = read_masks(masks, shape=image.shape[:2])
+    if mask_set.width != image.shape[1] or mask_set.height != image.shape[0]:
+        raise MaskError(
+            str(masks),
+            f"masks are {mask_set.width}x{mask_set.height} but the photo is {image.shape[1]}x{image.shape[0]}",
+        )
+    if box is not None:
+        mask_set = mask_set.within(box)[0]
+        if not mask_set.bodies:
+            raise NothingFoundError(str(masks), f"no part found inside box {box}")
+    seconds = {"read": time.perf_counter() - t0}
+    return (image, mask_set, *fit_mask_set(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg), seconds)
+
+
+def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg, box: Box | None = None):
     """The recognition half of :func:`run_photo`, writing nothing: the photo's predicted
     masks, their scores, the fitted parts, where the focal came from, stage seconds.
+    With ``box`` (checked to lie inside the photo), only the object inside it.
 
     Nothing here needs the CAD kernel: the part graph, whose sweeps the kernel checks,
     is made from the fitted parts by the caller."""
@@ -226,15 +288,16 @@ def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, 
         image = load_photo(photo)
     t1 = time.perf_counter()
     try:
-        seg = segmenter(refine)(image)
+        seg = segmenter(refine)(image) if box is None else segmenter(refine).in_box(image, box)
     except NothingFoundError as err:
-        raise NothingFoundError(str(photo), err.what) from None
-    fit, source = _fit(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg)
+        raise NothingFoundError(str(photo), err.what if box is None else f"{err.what} inside box {box}") from None
+    fit, source = fit_mask_set(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg)
     return seg.masks, seg.scores, fit, source, {"read": t1 - t0, **seg.seconds}
 
 
-def recognize_beside_cad(photo: Path, **kw):
-    """:func:`recognize` in a fresh worker process while this one imports the CAD side.
+def beside_cad(fn, *args, **kw):
+    """``fn(*args, **kw)`` in a fresh worker process while this one imports the CAD side:
+    :func:`recognize` (photo alone) or :func:`fit_masks` (photo and masks).
 
     A cold start spends about 2 s importing torch and 3 s importing build123d (with
     OpenCascade). Imports hold the GIL, so threads cannot overlap them; two processes on
@@ -242,15 +305,19 @@ def recognize_beside_cad(photo: Path, **kw):
     import multiprocessing
 
     with multiprocessing.get_context("spawn").Pool(1) as pool:
-        pending = pool.apply_async(recognize, (photo, None), kw)
+        pending = pool.apply_async(fn, args, kw)
         # Everything the graph, the build and the writers import, while the worker
-        # segments (build123d alone finishes first, and this process would then wait).
+        # segments (build123d alone finishes first, and this process would then wait),
+        # and what the graph's check, the confidence and the pictures import on first use.
         import build123d  # noqa: F401
+        import jsonschema  # noqa: F401
         import trimesh  # noqa: F401
-        from PIL import PngImagePlugin  # noqa: F401
+        from PIL import ImageDraw, ImageFont, PngImagePlugin  # noqa: F401
 
         import autosweep_cad.files.export
         import autosweep_cad.files.texture
+        import autosweep_cad.pipeline.confidence
+        import autosweep_cad.pipeline.preview
         import autosweep_cad.solids.build  # noqa: F401
 
         return pending.get()
@@ -267,25 +334,30 @@ def run_photo(
     print_options=None,
     overlap_imports: bool = False,
     min_confidence: float | None = None,
+    box: Box | None = None,
 ) -> ModelingResult:
     """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
 
     Raises :class:`~autosweep_cad.errors.NothingFoundError` (``no part found``) when the
     network finds no body, before anything is written. ``overlap_imports`` (the CLI's
     cold start): recognize in a worker process while this one imports build123d, when
-    neither is imported yet.
+    neither is imported yet. ``box``: recognize only the object inside it
+    (:meth:`recognition.vision.segment.Segmenter.in_box`; BadInputError when it reaches
+    outside the photo).
     """
     import sys
 
     check_output_dir(out)
     image = load_photo(photo)
-    kw: dict[str, Any] = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg}
+    if box is not None:
+        box.check_inside(image.shape[1], image.shape[0])
+    kw: dict[str, Any] = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg, "box": box}
     if overlap_imports and not {"torch", "build123d"} & set(sys.modules):
-        masks, scores, fit, source, seconds = recognize_beside_cad(photo, **kw)
+        masks, scores, fit, source, seconds = beside_cad(recognize, photo, None, **kw)
     else:
         masks, scores, fit, source, seconds = recognize(photo, image, **kw)
     result = _graph(fit, source, photo, size_mm)
-    result = _build_and_write(
+    result = build_and_write(
         image,
         masks,
         result,

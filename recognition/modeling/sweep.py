@@ -80,12 +80,11 @@ def mask_run(
     c = idx[np.argmin(np.abs(idx - mid))]
     if abs(c - mid) * step > 3:
         return None
-    lo = c
-    while lo > 0 and inside[lo - 1]:
-        lo -= 1
-    hi = c
-    while hi < len(s) - 1 and inside[hi + 1]:
-        hi += 1
+    # The run through c: from after the last outside sample before it to before the
+    # first one after it.
+    before, after = np.flatnonzero(~inside[:c]), np.flatnonzero(~inside[c:])
+    lo = int(before[-1]) + 1 if before.size else 0
+    hi = c + int(after[0]) - 1 if after.size else len(s) - 1
     return float(s[lo] - step / 2), float(s[hi] + step / 2)
 
 

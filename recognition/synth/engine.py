@@ -1,6 +1,7 @@
 """The data engine: N scenes with ground truth into a folder, deterministic, in parallel.
 
-Scene ``i`` of a set depends only on ``(seed, i, size, families, supersample, clutter, busy)``: its own
+Scene ``i`` of a set depends only on ``(seed, i, size, families, supersample, clutter, busy, style)``
+(and, for the photographic style, the photo library, whose digest the set records): its own
 seed is ``SeedSequence([seed, i])``, so a set is the same however many workers make it,
 and an interrupted run resumes where it stopped (a scene folder appears, by rename, only
 when all its files are written; existing ones are kept). The layout is documented in
@@ -15,7 +16,8 @@ import shutil
 import tempfile
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +27,13 @@ from autosweep_cad.graph.camera import world_to_camera
 from autosweep_cad.staging import write_text_atomic
 from recognition.masks import MaskClass
 from recognition.synth.families import FAMILIES
+from recognition.synth.library import DEFAULT_DIR, PhotoLibrary, load_library
 from recognition.synth.scene import PART
 
-__all__ = ["SCENE_FORMAT", "SynthConfig", "generate", "scene_masks", "scene_seed", "write_scene"]
+__all__ = ["SCENE_FORMAT", "STYLES", "SynthConfig", "generate", "scene_masks", "scene_seed", "write_scene"]
 
 SCENE_FORMAT = "autosweep.synthscene/1"
+STYLES = ("default", "photographic")
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,11 @@ class SynthConfig:
     clutter: bool = True
     #: Real-photo framings: close-ups the frame cuts, a second object (see ``make_scene``).
     busy: bool = False
+    #: ``default`` (procedural rooms) or ``photographic`` (:mod:`recognition.synth.photographic`).
+    style: str = "default"
+    #: The photographic style's library: its digest is part of the set's identity, its folder is not.
+    library: str = ""
+    photos: str = str(DEFAULT_DIR)
     workers: int = 2
 
     def check(self) -> SynthConfig:
@@ -56,6 +65,8 @@ class SynthConfig:
             raise BadInputError("--families", f"unknown family '{unknown[0]}' (choose from {', '.join(FAMILIES)})")
         if self.supersample not in (1, 2, 3, 4):
             raise BadInputError("--supersample", f"must be 1..4 (got {self.supersample})")
+        if self.style not in STYLES:
+            raise BadInputError("--style", f"unknown style '{self.style}' (choose from {', '.join(STYLES)})")
         if self.workers < 1:
             raise BadInputError("--workers", f"must be at least 1 (got {self.workers})")
         return self
@@ -85,7 +96,12 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
         return json.loads((final / "scene.json").read_text())["summary"]
     t0 = time.perf_counter()
     seed = scene_seed(cfg.seed, index)
-    scene = make_scene(seed, cfg.size, cfg.families or None, clutter=cfg.clutter, busy=cfg.busy)
+    if cfg.style == "photographic":
+        from recognition.synth.photographic import make_photographic_scene
+
+        scene = make_photographic_scene(seed, cfg.size, cfg.families or None, _library(cfg.photos, cfg.library))
+    else:
+        scene = make_scene(seed, cfg.size, cfg.families or None, clutter=cfg.clutter, busy=cfg.busy)
     rendered = render_scene(scene, cfg.supersample)
     instances = instance_masks(scene, rendered, np.random.default_rng(seed + 1), cfg.min_pixels)
 
@@ -151,6 +167,21 @@ def write_scene(cfg: SynthConfig, index: int, out: Path) -> dict:
     return summary
 
 
+@lru_cache(maxsize=2)
+def _library(root: str, digest: str) -> PhotoLibrary:
+    lib = load_library(Path(root))
+    if digest and lib.digest != digest:
+        raise BadInputError(root, f"holds photo library {lib.digest}, but this set was made with {digest}")
+    return lib
+
+
+def with_library(cfg: SynthConfig) -> SynthConfig:
+    """``cfg`` with its photo library's digest filled in (photographic style only)."""
+    if cfg.style != "photographic":
+        return cfg
+    return replace(cfg, library=load_library(Path(cfg.photos)).digest)
+
+
 def scene_masks(scene_dir: Path) -> list[tuple[MaskClass, np.ndarray]]:
     """A written scene's true instance masks as they are: an occluded part can be in two
     pieces, which :func:`~recognition.masks.read_masks` (made for masks a user draws,
@@ -188,7 +219,7 @@ def _work(args: tuple[SynthConfig, int, str]) -> dict:
 
 def _set_config(cfg: SynthConfig) -> dict:
     """What defines a set's scenes (JSON types, as index.json holds it)."""
-    return json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k != "workers"}))
+    return json.loads(json.dumps({k: v for k, v in asdict(cfg).items() if k not in ("workers", "photos")}))
 
 
 def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict]:
@@ -197,7 +228,7 @@ def generate(cfg: SynthConfig, out: Path, *, progress: bool = True) -> list[dict
 
     from tqdm import tqdm
 
-    cfg.check()
+    cfg = with_library(cfg.check())
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInputError(str(out), "exists and is not a directory")

@@ -79,6 +79,9 @@ class Scene:
     ambient: float
     post: dict = field(default_factory=dict)
     view: dict = field(default_factory=dict)
+    #: Images the photographic style renders with (not written): ``backdrop`` (H, W, 3)
+    #: linear RGB behind everything, ``environment`` a photo metals reflect.
+    photos: dict = field(default_factory=dict)
 
     @property
     def camera(self) -> Camera:
@@ -185,19 +188,27 @@ def _add_parts(rng: np.random.Generator, graph: PartGraph, mesh: _SceneMesh) -> 
 
 
 def _draw_camera(
-    rng: np.random.Generator, extra: np.random.Generator, busy: bool, centre: np.ndarray, radius: float, size: int
+    rng: np.random.Generator,
+    extra: np.random.Generator,
+    busy: bool,
+    centre: np.ndarray,
+    radius: float,
+    size: int,
+    fill: float | None = None,
 ) -> tuple[Camera, float, dict]:
     """The camera (its azimuth in radians, and the view's drawn parameters): the bounding
-    sphere fills a random share of the field of view; ``busy`` may frame a close-up."""
+    sphere fills a random share of the field of view (or ``fill``, drawn by the caller);
+    ``busy`` may frame a close-up."""
     vfov = float(rng.uniform(25, 70))
     elevation = float(rng.uniform(8, 60))
     azimuth = float(rng.uniform(0, 360))
-    fill = float(rng.uniform(0.5, 0.9))
+    drawn = float(rng.uniform(0.5, 0.9))  # drawn even when given: the stream stays the same
+    fill = drawn if fill is None else fill
     if busy and extra.random() < BUSY_CLOSE_UP:
         fill = float(extra.uniform(*BUSY_FILL))
     dist = radius / math.sin(math.radians(vfov / 2) * fill)
     target = centre + rng.uniform(-0.12, 0.12, 3) * radius
-    if busy and fill > 1:  # a close-up is rarely centred: the frame cuts one side
+    if fill > 1 and (busy or drawn != fill):  # a close-up is rarely centred: the frame cuts one side
         target = target + extra.uniform(-0.35, 0.35, 3) * radius
     e, a = math.radians(elevation), math.radians(azimuth)
     eye = target + dist * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
@@ -394,6 +405,8 @@ def _shadow(scene: Scene, world_pts: np.ndarray, light: Light) -> np.ndarray:
     """Share of ``light`` reaching each point (p,), from a shadow map of the casters."""
     casters = np.isin(np.array([s.kind for s in scene.surfaces]), [PART, DISTRACTOR])[scene.owner]
     f = scene.faces[casters]
+    if not len(f):  # an empty photo with nothing on the table casts no shadow
+        return np.ones(len(world_pts))
     used = np.unique(f)
     v = scene.vertices[used]
     remap = np.full(len(scene.vertices), -1)
@@ -486,7 +499,7 @@ def render_scene(scene: Scene, supersample: int = SUPERSAMPLE) -> SceneRender:
 def _photo(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, rot: np.ndarray) -> np.ndarray:
     hit = r.hit
     rays = _rays(k)
-    img = background(np.random.default_rng(scene.post["background_seed"]), k.width, k.height)
+    img = _background(scene, k)
     if not hit.any():
         return img
     f = r.face[hit]
@@ -518,7 +531,30 @@ def _photo(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, rot: np.
     shadow[:, 0] = _shadow(scene, world, scene.lights[0])
     lights_cam = [Light(tuple(np.asarray(li.direction) @ rot), li.color, li.intensity) for li in scene.lights]
     img[hit] = shade(normals, view, albedo, spec, shin, metal, lights_cam, ambient=scene.ambient, shadow=shadow)
+    if "environment" in scene.photos:
+        img[hit] += _reflection(scene.photos["environment"], normals, view, albedo, metal)
     return img
+
+
+def _background(scene: Scene, k: Intrinsics) -> np.ndarray:
+    """What no surface covers: the photographic style's backdrop, else a procedural room."""
+    if "backdrop" not in scene.photos:
+        return background(np.random.default_rng(scene.post["background_seed"]), k.width, k.height)
+    img = scene.photos["backdrop"]
+    if img.shape[:2] != (k.height, k.width):  # supersampled
+        img = np.repeat(np.repeat(img, k.height // img.shape[0], 0), k.width // img.shape[1], 1)
+    return np.array(img, dtype=float)
+
+
+def _reflection(env: np.ndarray, normals, view, albedo, metal) -> np.ndarray:
+    """Metal mirrors its surroundings: the environment photo looked up along the
+    reflected ray (an equirectangular map around the camera), tinted by the albedo."""
+    r = 2 * np.einsum("pj,pj->p", normals, view)[:, None] * normals - view
+    u = (np.arctan2(r[:, 0], -r[:, 2]) / (2 * math.pi) + 0.5) % 1.0
+    v = np.arccos(np.clip(r[:, 1], -1, 1)) / math.pi
+    h, w = env.shape[:2]
+    px = env[np.clip((v * (h - 1)).astype(int), 0, h - 1), np.clip((u * (w - 1)).astype(int), 0, w - 1)]
+    return (0.8 * metal)[:, None] * albedo * px
 
 
 def _sketch(scene: Scene, r: Raster, normals: np.ndarray, k: Intrinsics, supersample: int) -> np.ndarray:
@@ -543,12 +579,31 @@ def _post(scene: Scene, img: np.ndarray) -> np.ndarray:
 
     p = scene.post
     img = img * p["exposure"] * np.asarray(p["white_balance"])
+    if p.get("vignette", 0) > 0:  # light falls off towards the corners
+        h, w = img.shape[:2]
+        yy, xx = np.mgrid[0:h, 0:w]
+        rr = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / (0.5 * (w * w + h * h) / 2)
+        img = img * (1 - p["vignette"] * rr)[..., None]
+    if p.get("resample", 1.0) > 1.0:  # a small photo, enlarged
+        img = _low_resolution(img, p["resample"])
     if p["blur"] > 0:
         img = gaussian_filter(img, sigma=(p["blur"], p["blur"], 0))
     out = linear_to_srgb(img)
     if p["noise"] > 0:
         out = out + np.random.default_rng(scene.seed).normal(0, p["noise"], out.shape)
     return np.round(np.clip(out, 0, 1) * 255).astype(np.uint8)
+
+
+def _low_resolution(img: np.ndarray, factor: float) -> np.ndarray:
+    from PIL import Image
+
+    h, w = img.shape[:2]
+    small = (max(8, round(w / factor)), max(8, round(h / factor)))
+    out = []
+    for c in range(3):
+        ch = Image.fromarray(img[..., c].astype(np.float32)).resize(small, Image.Resampling.BILINEAR)
+        out.append(np.asarray(ch.resize((w, h), Image.Resampling.BICUBIC)))
+    return np.stack(out, -1)
 
 
 def instance_masks(scene: Scene, rendered: SceneRender, rng: np.random.Generator, min_pixels: int) -> list[dict]:

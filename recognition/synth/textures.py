@@ -150,6 +150,17 @@ class PartTexture:
             ix = np.clip((u * (lab.shape[1] - 1)).astype(int), 0, lab.shape[1] - 1)
             out[inside] = lab[iy, ix]
             return out
+        elif self.kind == "image":  # a photo, tiled ``freq`` times around and along
+            lab = self.label
+            assert lab is not None
+            h, w = lab.shape[:2]
+            x = ((a / (2 * math.pi) * self.freq) % 1.0) * (w - 1)
+            y = (1 - (s * self.freq) % 1.0) * (h - 1)
+            x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+            fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+            x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+            top = lab[y0, x0] * (1 - fx) + lab[y0, x1] * fx  # bilinear: photos are magnified
+            return np.asarray(top * (1 - fy) + (lab[y1, x0] * (1 - fx) + lab[y1, x1] * fx) * fy, dtype=float)
         else:
             raise ValueError(self.kind)
         grain = 0.9 + 0.2 * value_noise(pos * 0.05, self.seed + 1, octaves=2)

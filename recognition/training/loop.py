@@ -151,10 +151,11 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
             metrics = job.evaluate()
             seconds = time.perf_counter() - t0
             log.write({"step": step + 1, "seconds": round(seconds, 1), "eval": metrics})
-            job.save(
-                out / f"{cfg.task}.pt",
-                {**provenance, "steps": step + 1, "train_seconds": round(seconds, 1), "metrics": metrics},
-            )
+            record = {**provenance, "steps": step + 1, "train_seconds": round(seconds, 1), "metrics": metrics}
+            job.save(out / f"{cfg.task}.pt", record)
+            # Every evaluated step is kept, so the checkpoint shipped can be the one that
+            # validated best (on held-out synthetic scenes), not merely the last.
+            job.save(out / f"{cfg.task}_step{step + 1:06d}.pt", record)
             plot_curves(out / "log.jsonl", out / "curves.png", title=cfg.task)
             bar.write(
                 f"step {step + 1}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items() if isinstance(v, float))

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
-from recognition.masks import SPECK_FRACTION, Instance, MaskClass, MaskSet
+from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet
 
 __all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
 
@@ -34,6 +34,17 @@ MIN_SCORE = 0.1
 ZOOM_BELOW = 0.7
 ZOOM_MARGIN = 0.15
 MIN_ZOOM_SHARE = 0.25
+#: A box prompt is segmented in a crop grown by this share of the box's longer side on
+#: each side (clipped to the photo): the network sees the object's edges against some
+#: background, as in the scenes it was trained on, and the same margin on all four sides
+#: keeps a thin box from losing its context across.
+BOX_MARGIN = 0.15
+#: A box prompt's object is there when its most confident body scores at least this: a
+#: crop of background texture enlarged to the network's input can look like parts to it
+#: (a checkered floor's squares as cuboids), scoring more than MIN_SCORE. Chosen on the
+#: validation scenes (`python bench/calibrate_box.py`: best balanced accuracy, 92.7% of
+#: the boxes around objects kept, 91.3% of those on background refused), never on real photos.
+BOX_MIN_SCORE = 0.15
 
 
 @dataclass(frozen=True)
@@ -60,7 +71,8 @@ class Segmenter:
     """GeoNet with its refinement, loaded once and called per photo.
 
     ``geonet`` / ``refine``: checkpoint paths (default: the shipped weights, checked
-    against their checksums); ``refine=False`` skips stage 2.
+    against their checksums); ``refine=False`` skips stage 2. ``min_score``: the least
+    confidence of an instance kept; ``box_min_score``: of a box prompt's best body.
     """
 
     def __init__(
@@ -70,6 +82,7 @@ class Segmenter:
         *,
         threads: int | None = None,
         min_score: float = MIN_SCORE,
+        box_min_score: float = BOX_MIN_SCORE,
     ):
         import torch
 
@@ -82,6 +95,7 @@ class Segmenter:
         if threads:
             torch.set_num_threads(threads)
         self.min_score = min_score
+        self.box_min_score = box_min_score
         data = load_checkpoint(geonet or shipped("geonet.pt"), GEONET_FORMAT)
         self.net = GeoNet(GeoNetConfig.from_dict(data["config"]))
         self.net.load_state_dict(data["state_dict"])
@@ -179,6 +193,32 @@ class Segmenter:
         if not any(i.cls.is_body for i in masks.instances):
             raise NothingFoundError("photo", "no part found")
         return Segmentation(masks, scores, {"segment": t1 - t0, "refine": t2 - t1, "masks": t3 - t2})
+
+    def in_box(self, image: np.ndarray, box: Box) -> Segmentation:
+        """The object inside ``box`` (photo pixels, inside the photo) of a photo (H, W, 3)
+        uint8: full-size masks of the instances that lie mostly inside it, clipped to it
+        (:meth:`MaskSet.within`). Raises NothingFoundError when no body is left, or when
+        none scores ``box_min_score``.
+
+        The crop around the box is segmented as a photo of its own, so the network sees
+        the object at its full input size whatever its size in the photo; its masks go
+        back where the crop came from, so the modeling stage sees the whole photo and its
+        camera (the principal point stays the photo's centre)."""
+        h, w = image.shape[:2]
+        pad = round(BOX_MARGIN * max(box.width, box.height))
+        x0, y0 = max(0, box.x0 - pad), max(0, box.y0 - pad)
+        x1, y1 = min(w, box.x1 + pad), min(h, box.y1 + pad)
+        seg = self(np.ascontiguousarray(image[y0:y1, x0:x1]))
+        pasted = []
+        for inst in seg.masks.instances:
+            full = np.zeros((h, w), dtype=bool)
+            full[y0:y1, x0:x1] = inst.mask
+            pasted.append(Instance(inst.cls, inst.number, full, inst.source))
+        masks, names = MaskSet(w, h, tuple(pasted), seg.masks.warnings).within(box)
+        scores = {names[k]: s for k, s in seg.scores.items() if k in names}
+        if max((scores[i.name] for i in masks.bodies), default=-1.0) < self.box_min_score:
+            raise NothingFoundError("photo", "no part found")
+        return Segmentation(masks, scores, seg.seconds)
 
 
 def _finish(

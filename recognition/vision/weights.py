@@ -19,7 +19,16 @@ from autosweep_cad.staging import write_bytes_atomic
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
-__all__ = ["WEIGHTS_DIR", "PlainConfig", "load_checkpoint", "publish", "save_checkpoint", "sha256", "shipped"]
+__all__ = [
+    "WEIGHTS_DIR",
+    "PlainConfig",
+    "load_arrays",
+    "load_checkpoint",
+    "publish",
+    "save_checkpoint",
+    "sha256",
+    "shipped",
+]
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 
@@ -91,6 +100,10 @@ def load_checkpoint(path: Path, fmt: str) -> dict:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as err:
         raise WeightsError(str(path), f"not a readable weights file ({type(err).__name__})") from err
+    return _checked(data, path, fmt)
+
+
+def _checked(data, path: Path, fmt: str) -> dict:
     if not isinstance(data, dict) or data.get("format") != fmt:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise WeightsError(str(path), f"expected weights of format '{fmt}', got '{got}'")
@@ -98,6 +111,79 @@ def load_checkpoint(path: Path, fmt: str) -> dict:
         if not isinstance(data.get(key), dict):
             raise WeightsError(str(path), f"weights file lacks its '{key}'")
     return data
+
+
+#: numpy's dtype of each storage class a checkpoint may name (torch's zip format).
+_STORAGES = {
+    "FloatStorage": "<f4",
+    "DoubleStorage": "<f8",
+    "HalfStorage": "<f2",
+    "LongStorage": "<i8",
+    "IntStorage": "<i4",
+    "ShortStorage": "<i2",
+    "CharStorage": "i1",
+    "ByteStorage": "u1",
+    "BoolStorage": "?",
+}
+
+
+def _rebuild_array(storage, offset: int, size: tuple, stride: tuple, *_):
+    """``torch._utils._rebuild_tensor_v2`` for numpy: a copy of the strided view."""
+    import numpy as np
+
+    item = storage.dtype.itemsize
+    return np.lib.stride_tricks.as_strided(storage[offset:], size, [s * item for s in stride]).copy()
+
+
+def _array_unpickler(archive, prefix: str):
+    """An unpickler of ``data.pkl`` that knows plain data, ordered dicts and tensors only
+    (as numpy arrays read from ``archive``); any other class is refused, as
+    ``torch.load(weights_only=True)`` refuses it."""
+    import collections
+    import pickle
+
+    import numpy as np
+
+    class Unpickler(pickle.Unpickler):
+        def find_class(self, module: str, name: str):
+            if (module, name) == ("collections", "OrderedDict"):
+                return collections.OrderedDict
+            if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+                return _rebuild_array
+            if module == "torch" and name in _STORAGES:
+                return np.dtype(_STORAGES[name])
+            raise pickle.UnpicklingError(f"{module}.{name} is not plain data")
+
+        def persistent_load(self, pid):
+            kind, dtype, key, _location, numel = pid
+            if kind != "storage" or not isinstance(dtype, np.dtype):
+                raise pickle.UnpicklingError(f"unknown storage {kind!r}")
+            return np.frombuffer(archive.read(f"{prefix}/data/{key}"), dtype, count=numel)
+
+    return Unpickler(io.BytesIO(archive.read(f"{prefix}/data.pkl")))
+
+
+def load_arrays(path: Path, fmt: str) -> dict:
+    """:func:`load_checkpoint` without torch: the same checkpoint, its tensors as numpy
+    arrays (the same bytes). Reads torch's zip format (``torch.save`` since 1.6) with an
+    unpickler that admits plain data and tensors only, so that the networks that run in
+    numpy need no torch import."""
+    import pickle
+    import zipfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(str(path), "weights file not found")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            prefix = archive.namelist()[0].split("/")[0]
+            order = archive.read(f"{prefix}/byteorder").decode().strip()
+            if order != "little":
+                raise ValueError(f"{order}-endian tensors")
+            data = _array_unpickler(archive, prefix).load()
+    except (pickle.UnpicklingError, zipfile.BadZipFile, KeyError, EOFError, ValueError, TypeError, OSError) as err:
+        raise WeightsError(str(path), f"not a readable weights file ({type(err).__name__})") from err
+    return _checked(data, path, fmt)
 
 
 def publish(checkpoint: Path, name: str, fmt: str) -> str:
@@ -169,8 +255,12 @@ def provenance_table() -> str:
         )
     lines += [
         "",
-        "The data: `autosweep synth 5000 -o data/train --seed 1000`, `autosweep synth 300 -o data/val --seed 2000` and,"
-        " for the GeoNet's last run, `autosweep synth 2500 -o data/train_busy --seed 5000 --busy`.",
+        "The data: `autosweep synth 5000 -o data/train --seed 1000`, `autosweep synth 300 -o data/val --seed 2000`,"
+        " for the GeoNet's sixth run `autosweep synth 2500 -o data/train_busy --seed 5000 --busy`, and for its"
+        " seventh the first 1400 scenes of the first set with `python -m recognition.synth.library data/photos`,"
+        " `autosweep synth 2400 -o data/train_photo --seed 8000 --style photographic` and"
+        " `autosweep synth 300 -o data/val_photo --seed 8500 --style photographic`"
+        " (the photo library's images and licences: docs/synthetic-data.md).",
         "",
     ]
     return "\n".join(lines)

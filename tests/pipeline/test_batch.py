@@ -72,7 +72,7 @@ def test_inputs_masks_and_safe_unique_names(tmp_path, scenes):
         "# photos\nphotos/a/mug.jpg\n\nphotos/b/mug.jpg\nphotos/b/MUG.png\nphotos/..jpg\nphotos/x y;rm -rf.png\nphotos/a/mug.jpg\nnope.jpg\n"
     )
     found = find_photos([listing], masks_root=masks)
-    assert [p.name for p, _, _ in found] == ["mug.jpg", "mug.jpg", "MUG.png", "..jpg", "x y;rm -rf.png", "nope.jpg"], (
+    assert [p.name for p, *_ in found] == ["mug.jpg", "mug.jpg", "MUG.png", "..jpg", "x y;rm -rf.png", "nope.jpg"], (
         "each photo once, in order"
     )
     assert found[0][1] == masks / "mug" and found[3][1] is None and "no masks for" in found[3][2]
@@ -90,7 +90,7 @@ def test_inputs_masks_and_safe_unique_names(tmp_path, scenes):
     # An `autosweep synth` set is one INPUT; a scene folder and its image.jpg are the same photo.
     found = find_photos([scenes, scenes / "scene_000002", scenes / "scene_000003" / "image.jpg"])
     assert len(found) == SCENES
-    assert all(m == p.parent / "masks" for p, m, _ in found)
+    assert all(m == p.parent / "masks" for p, m, *_ in found)
     assert [j.name for j in plan_jobs(found, tmp_path / "o2", resume=False)[0]] == [
         f"scene_{i:06d}" for i in range(SCENES)
     ]
@@ -315,6 +315,7 @@ def test_killed_workers_lose_nothing_and_write_nothing_twice(cluster, scenes, tm
     assert by_name["scene_000004"] | {"input": ""} == {
         "input": "",
         "masks": str(scenes / "scene_000004" / "masks"),
+        "box": None,
         "out": None,
         "attempts": 2,
         "status": "error",

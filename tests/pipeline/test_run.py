@@ -109,20 +109,20 @@ def test_recognition_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_pa
     # while the CLI imports build123d. The worker's fit must give the part graph the
     # process itself makes, and its errors must come back as the same exceptions (exit 3,
     # not a pickling failure).
-    from autosweep_cad.pipeline.run import recognize, recognize_beside_cad
+    from autosweep_cad.pipeline.run import beside_cad, recognize
 
     scene = styled_scene(tmp_path, style="photo", family="vase")
     from recognition.modeling import graph_from_fit
 
     kw = {"refine": True, "focal_px": None, "fov_deg": None}
     here = recognize(scene / "image.jpg", None, **kw)
-    there = recognize_beside_cad(scene / "image.jpg", **kw)
+    there = beside_cad(recognize, scene / "image.jpg", None, **kw)
     assert graph_from_fit(there[2]).graph.to_json() == graph_from_fit(here[2]).graph.to_json()
     assert there[1] == here[1]
     wall = tmp_path / "wall.png"
     Image.fromarray(np.full((128, 128, 3), 200, np.uint8)).save(wall)
     with pytest.raises(NothingFoundError, match="no part found"):
-        recognize_beside_cad(wall, **kw)
+        beside_cad(recognize, wall, None, **kw)
 
 
 def test_the_automatic_mug_keeps_its_handle_attached(tmp_path):
@@ -146,3 +146,46 @@ def test_the_automatic_mug_keeps_its_handle_attached(tmp_path):
         off -= (off @ axis) * axis
         assert np.linalg.norm(off) < radius, "the handle's end stops short of the body"
     assert sweep_path(handle).samples.arclength[-1] > 0
+
+
+def test_a_run_on_given_masks_never_imports_torch(tmp_path):
+    # `autosweep run PHOTO --masks DIR` needs no network but the trajectory LeNet, which
+    # runs in numpy: neither the CLI nor its fitting worker process may import torch
+    # (about 2 s of a cold start). PYTHONPROFILEIMPORTTIME reaches the worker too.
+    import os
+    import subprocess
+    import sys
+
+    from tests.helpers import ROOT
+
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPROFILEIMPORTTIME": "1"}
+    cmd = [sys.executable, "-m", "autosweep_cad", "run", str(ROOT / "samples" / "mug.jpg"), "-o", str(out), "-q"]
+    proc = subprocess.run(
+        [*cmd, "--masks", str(ROOT / "samples" / "mug_masks")], env=env, capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    imported = [line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")]
+    assert "build123d" in imported and "recognition.vision.trajectory_infer" in imported  # the check sees both
+    assert not [m for m in imported if m == "torch" or m.startswith("torch.")]
+    assert (out / "model.step").is_file() and (out / "parts.json").is_file()
+
+
+def test_fitting_given_masks_in_a_worker_matches_the_process_and_keeps_its_errors(tmp_path):
+    # A cold `autosweep run PHOTO --masks DIR` reads and fits in a worker process while
+    # the CLI imports build123d: the same part graph, and the same errors (exit 2).
+    from autosweep_cad.pipeline.run import beside_cad, fit_masks
+    from recognition.masks import MaskError
+    from recognition.modeling import graph_from_fit
+    from tests.helpers import ROOT
+
+    photo, masks = ROOT / "samples" / "mug.jpg", ROOT / "samples" / "mug_masks"
+    kw = {"focal_px": None, "fov_deg": None}
+    here = fit_masks(photo, masks, **kw)
+    there = beside_cad(fit_masks, photo, masks, **kw)
+    assert graph_from_fit(there[2]).graph.to_json() == graph_from_fit(here[2]).graph.to_json()
+    assert np.array_equal(there[0], here[0]) and there[3] == here[3]
+    small = tmp_path / "small.png"
+    Image.fromarray(np.full((64, 64, 3), 200, np.uint8)).save(small)
+    with pytest.raises(MaskError, match=r"cylinder_body_0\.png: is 512x512 but the photo is 64x64"):
+        beside_cad(fit_masks, small, masks, **kw)

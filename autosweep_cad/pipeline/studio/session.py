@@ -1,0 +1,366 @@
+"""One studio session: a photo, the versions of its model, undo and redo, Save.
+
+A version is what ``autosweep run PHOTO --masks M --size S`` would make of the masks M
+the user has reached: the same modeling stage, the same build and the same files,
+written by the same function as ``run`` (:func:`autosweep_cad.pipeline.run`'s
+``build_and_write``) into a private working folder, one folder per version. Undo and
+redo move between versions already built, so they cost nothing; Save copies the current
+version's files into OUT in one atomic step (:func:`autosweep_cad.staging.staged_dir`),
+with a copy of the photo and ``studio.json``, so that ``autosweep studio OUT`` reopens it.
+
+A correction that fails (bad input, nothing found, a fit that cannot be made) raises an
+:class:`~autosweep_cad.errors.AutosweepError` and leaves the session as it was: the last
+good version stays current.
+
+What is re-fitted: a new real dimension rescales the fitted parts without fitting them
+again; a deleted, re-classed or added mask re-fits the photo's masks (the network is not
+run again, except inside a box).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autosweep_cad.errors import BadInputError
+from autosweep_cad.staging import check_output_dir, staged_dir
+from recognition.masks import Box, MaskClass, MaskSet, load_photo, read_masks
+from recognition.modeling import FittedParts, ModelingResult, graph_from_fit
+
+__all__ = ["SCHEMA", "STUDIO_FILE", "Session", "Version", "Work"]
+
+#: The file Save writes beside the outputs of ``run``: the photo's copy, the model's
+#: name and size, whether ``mask_scores.json`` belongs to these masks.
+STUDIO_FILE = "studio.json"
+SCHEMA = "autosweep.studio/1"
+#: Versions kept for undo; older ones are dropped with their files.
+HISTORY = 30
+#: A photo's copy in OUT is ``photo<suffix>``, the suffix of the photo opened.
+_PHOTO_NAME = re.compile(r"photo(\.[a-z0-9]{1,5})?")
+_MODEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+
+
+@dataclass(frozen=True)
+class Work:
+    """What the user has reached: the photo's masks, the segmenter's scores of them (None:
+    all given by the user) and the model's largest dimension in mm."""
+
+    masks: MaskSet
+    scores: dict[str, float] | None
+    size_mm: float
+
+
+@dataclass(frozen=True)
+class Version:
+    """One built model: its number, what made it, its fit and result, and its files."""
+
+    number: int
+    work: Work
+    fit: FittedParts
+    result: ModelingResult
+    folder: Path
+    note: str
+    seconds: float
+
+
+class Session:
+    """The versions of one photo's model (see the module docstring).
+
+    Use :meth:`open_photo` or :meth:`reopen`; :meth:`close` removes the working folder.
+    """
+
+    def __init__(self, photo: Path, photo_bytes: bytes, image: np.ndarray, out: Path, name: str) -> None:
+        self.photo = Path(photo)
+        self.photo_bytes = photo_bytes
+        self.image = image
+        self.out = Path(out)
+        self.name = name
+        self.workdir = Path(tempfile.mkdtemp(prefix="autosweep-studio-"))
+        self._versions: list[Version] = []
+        self._at = -1
+        self._count = 0
+        self.saved: int | None = None
+
+    # ------------------------------------------------------------------ opening
+    @classmethod
+    def open_photo(cls, photo: Path, out: Path, *, masks: Path | None = None, size_mm: float = 100.0) -> Session:
+        """A session on ``photo``: its masks predicted by the shipped GeoNet, or read from
+        ``masks`` (a folder or COCO JSON, as ``run --masks``). Nothing is written to
+        ``out`` until :meth:`save`."""
+        from autosweep_cad.pipeline.run import model_name, recognize
+
+        check_output_dir(out)
+        photo = Path(photo)
+        image = load_photo(photo)
+        session = cls(photo, photo.read_bytes(), image, out, model_name(photo))
+        try:
+            if masks is None:
+                found, scores, fit, source, _ = recognize(photo, image, refine=True, focal_px=None, fov_deg=None)
+                session._push(Work(found, scores, size_mm), "the network's masks", fit=fit, focal_from=source)
+            else:
+                given = read_masks(masks, shape=image.shape[:2])
+                session._push(Work(given, None, size_mm), f"the masks of {masks}")
+        except BaseException:
+            session.close()
+            raise
+        return session
+
+    @classmethod
+    def reopen(cls, out: Path) -> Session:
+        """A session on a folder an earlier session saved (BadInputError naming it when it
+        is not one, or is damaged)."""
+        out = Path(out)
+        photo, name, work = read_saved(out)
+        session = cls(photo, photo.read_bytes(), load_photo(photo), out, name)
+        try:
+            session._push(_checked_against(work, session.image, out), f"reopened from {out}")
+        except BaseException:
+            session.close()
+            raise
+        session.saved = session.current.number
+        return session
+
+    def close(self) -> None:
+        shutil.rmtree(self.workdir, ignore_errors=True)
+
+    # ------------------------------------------------------------------ versions
+    @property
+    def current(self) -> Version:
+        return self._versions[self._at]
+
+    @property
+    def can_undo(self) -> bool:
+        return self._at > 0
+
+    @property
+    def can_redo(self) -> bool:
+        return self._at < len(self._versions) - 1
+
+    def _push(self, work: Work, note: str, *, fit: FittedParts | None = None, focal_from: str | None = None) -> Version:
+        """Model, build and write ``work`` into a new version made current (after the
+        current one; the versions that an undo had left are dropped)."""
+        from autosweep_cad.pipeline.run import build_and_write, fit_mask_set
+
+        t0 = time.perf_counter()
+        if fit is None:
+            fit, focal_from = fit_mask_set(self.image, work.masks, self.photo, focal_px=None, fov_deg=None)
+        result = graph_from_fit(fit, size_mm=work.size_mm, name=self.name)
+        if focal_from is not None:
+            result = replace(result, focal_from=focal_from)
+        self._count += 1
+        folder = self.workdir / f"v{self._count}"
+        result = build_and_write(self.image, work.masks, result, folder, scores=work.scores, seconds={})
+        version = Version(self._count, work, fit, result, folder, note, time.perf_counter() - t0)
+        for dropped in self._versions[self._at + 1 :]:
+            shutil.rmtree(dropped.folder, ignore_errors=True)
+        self._versions = self._versions[: self._at + 1] + [version]
+        while len(self._versions) > HISTORY:
+            shutil.rmtree(self._versions.pop(0).folder, ignore_errors=True)
+        self._at = len(self._versions) - 1
+        return version
+
+    def undo(self) -> Version:
+        if not self.can_undo:
+            raise BadInputError("undo", "nothing to undo")
+        self._at -= 1
+        return self.current
+
+    def redo(self) -> Version:
+        if not self.can_redo:
+            raise BadInputError("redo", "nothing to redo")
+        self._at += 1
+        return self.current
+
+    # ------------------------------------------------------------------ corrections
+    def delete_part(self, part: str) -> Version:
+        """Delete a part: the masks it was modeled from go, the rest is fitted again."""
+        from autosweep_cad.pipeline.studio.corrections import without
+
+        sources = self.current.result.sources
+        if part not in sources:
+            raise BadInputError(f"part {part}", "no such part in this version")
+        work = self.current.work
+        masks, scores = without(work.masks, work.scores, sources[part])
+        return self._push(replace(work, masks=masks, scores=scores), f"deleted {part}")
+
+    def delete_mask(self, mask: str) -> Version:
+        """Delete one mask (a false part on the background, a wrong profile)."""
+        from autosweep_cad.pipeline.studio.corrections import without
+
+        work = self.current.work
+        masks, scores = without(work.masks, work.scores, [mask])
+        return self._push(replace(work, masks=masks, scores=scores), f"deleted mask {mask}")
+
+    def set_class(self, mask: str, cls: MaskClass) -> Version:
+        """Give a mask another class (body or profile, cylinder or cuboid)."""
+        from autosweep_cad.pipeline.studio.corrections import reclassed
+
+        work = self.current.work
+        masks, scores, name = reclassed(work.masks, work.scores, mask, cls)
+        return self._push(replace(work, masks=masks, scores=scores), f"{mask} is now {name}")
+
+    def add_box(self, box: Box, cls: MaskClass = MaskClass.CYLINDER_BODY) -> Version:
+        """A missed part inside ``box``: the segmenter's box prompt finds it, or, when
+        the network finds nothing there, GrabCut does (as a ``cls`` body mask)."""
+        from autosweep_cad.errors import NothingFoundError
+        from autosweep_cad.pipeline.run import segmenter
+        from autosweep_cad.pipeline.studio.corrections import added
+        from recognition.vision.grabcut import grabcut_in_box
+
+        h, w = self.image.shape[:2]
+        box.check_inside(w, h)
+        if not cls.is_body:
+            raise BadInputError(f"box {box}", f"finds a body; {cls.value} is a profile class")
+        work = self.current.work
+        where = f"box {box}"
+        try:
+            seg = segmenter(True).in_box(self.image, box)
+            masks, scores, names = added(work.masks, work.scores, seg.masks, seg.scores, where=where)
+            how = "the network"
+        except (NothingFoundError, BadInputError):
+            found = grabcut_in_box(self.image, box, exclude=work.masks.union())
+            grab = MaskSet(w, h, (_instance(cls, found),))
+            masks, scores, names = added(work.masks, work.scores, grab, None, where=where)
+            how = "GrabCut"
+        return self._push(replace(work, masks=masks, scores=scores), f"{how} found {', '.join(names)} in box {box}")
+
+    def set_dimension(self, part: str | None, measure: Any, mm: float) -> Version:
+        """Scale the whole model so that ``part``'s (None: the model's) ``measure``
+        (:class:`~.corrections.Measure`) is ``mm``; the fit is kept, only the size changes."""
+        from autosweep_cad.pipeline.studio.corrections import Measure, measured
+
+        measure = Measure(measure)
+        what = f"{measure.value} of {part or 'the model'}"
+        if not (isinstance(mm, (int, float)) and math.isfinite(mm) and 0 < mm < 1e5):
+            raise BadInputError(what, f"must be a length in mm greater than 0 (got {mm})")
+        now = self.current
+        size = now.work.size_mm
+        for _ in range(3):  # the tessellation of a scaled model differs a little: settle it
+            graph = graph_from_fit(now.fit, size_mm=size, name=self.name).graph
+            got = measured(graph, part, measure)
+            if not got > 0:
+                raise BadInputError(what, "is zero in this model, so no scale can make it a length")
+            if abs(got - mm) <= 1e-4 * mm:
+                break
+            size *= mm / got
+        if not 0 < size < 1e5:
+            raise BadInputError(what, f"{mm:g} mm would make the model {size:.3g} mm across")
+        work = replace(now.work, size_mm=size)
+        return self._push(work, f"{what} set to {mm:g} mm", fit=now.fit, focal_from=now.result.focal_from)
+
+    def revert(self) -> Version:
+        """A new version from what OUT holds (the last Save), undoable like any other."""
+        _, _, work = read_saved(self.out)
+        return self._push(_checked_against(work, self.image, self.out), f"reverted to {self.out}")
+
+    # ------------------------------------------------------------------ saving
+    def save(self) -> Path:
+        """Write the current version into OUT as ``autosweep run`` does (atomically, the
+        masks replaced as a set), with the photo's copy and :data:`STUDIO_FILE`."""
+        now = self.current
+        suffix = self.photo.suffix.lower()
+        photo_name = "photo" + (suffix if _PHOTO_NAME.fullmatch("photo" + suffix) else "")
+        doc = {
+            "schema": SCHEMA,
+            "photo": photo_name,
+            "name": self.name,
+            "size_mm": now.work.size_mm,
+            "mask_scores": now.work.scores is not None,
+        }
+        with staged_dir(self.out, whole=("masks",)) as stage:
+            for src in sorted(now.folder.rglob("*")):
+                if src.is_file():
+                    dst = stage / src.relative_to(now.folder)
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(src, dst)
+            (stage / photo_name).write_bytes(self.photo_bytes)
+            (stage / STUDIO_FILE).write_text(json.dumps(doc, indent=1) + "\n")
+        self.saved = now.number
+        return self.out
+
+
+def _instance(cls: MaskClass, mask: np.ndarray):
+    from recognition.masks import Instance
+
+    return Instance(cls, 0, mask, "grabcut")
+
+
+def _checked_against(work: Work, image: np.ndarray, out: Path) -> Work:
+    h, w = image.shape[:2]
+    if (work.masks.width, work.masks.height) != (w, h):
+        raise BadInputError(str(out), f"its masks are {work.masks.width}x{work.masks.height}, the photo {w}x{h}")
+    return work
+
+
+def read_saved(out: Path) -> tuple[Path, str, Work]:
+    """What a saved folder holds: its photo's path, the model's name and the work (masks,
+    scores, size). BadInputError naming the folder, in one sentence, when it is not a
+    saved studio result or is damaged."""
+    where = str(out)
+    if not out.is_dir():
+        raise BadInputError(where, "no such folder")
+    doc = _studio_doc(out)
+    photo = out / doc["photo"]
+    if not photo.is_file():
+        raise BadInputError(where, f"the photo's copy {doc['photo']} is missing")
+    image = load_photo(photo)
+    if not (out / "masks").is_dir():
+        raise BadInputError(where, "has no masks/ folder")
+    masks = read_masks(out / "masks", shape=image.shape[:2])
+    scores = _saved_scores(out, masks) if doc["mask_scores"] else None
+    return photo, doc["name"], Work(masks, scores, float(doc["size_mm"]))
+
+
+def _studio_doc(out: Path) -> dict:
+    where = str(out)
+    path = out / STUDIO_FILE
+    if not path.is_file():
+        raise BadInputError(
+            where,
+            f"has no {STUDIO_FILE}, so it was not saved by the studio "
+            f"(open it with `autosweep studio PHOTO --masks {out}/masks -o {out}`)",
+        )
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise BadInputError(where, f"{STUDIO_FILE} cannot be read ({type(err).__name__})") from err
+    size = doc.get("size_mm") if isinstance(doc, dict) else None
+    ok = (
+        isinstance(doc, dict)
+        and doc.get("schema") == SCHEMA
+        and isinstance(doc.get("photo"), str)
+        and _PHOTO_NAME.fullmatch(doc["photo"]) is not None
+        and isinstance(doc.get("name"), str)
+        and _MODEL_NAME.fullmatch(doc["name"]) is not None
+        and isinstance(size, (int, float))
+        and not isinstance(size, bool)
+        and math.isfinite(size)
+        and 0 < size < 1e5
+        and isinstance(doc.get("mask_scores"), bool)
+    )
+    if not ok:
+        raise BadInputError(where, f"{STUDIO_FILE} is not a {SCHEMA} document (schema, photo, name, size_mm)")
+    return doc
+
+
+def _saved_scores(out: Path, masks: MaskSet) -> dict[str, float]:
+    where = str(out)
+    try:
+        doc = json.loads((out / "mask_scores.json").read_text())
+    except (OSError, ValueError) as err:
+        raise BadInputError(where, f"mask_scores.json cannot be read ({type(err).__name__})") from err
+    names = {i.name for i in masks.instances}
+    if not isinstance(doc, dict) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1 for v in doc.values()
+    ):
+        raise BadInputError(where, "mask_scores.json is not a map of mask names to scores in 0..1")
+    return {k: float(v) for k, v in doc.items() if k in names}

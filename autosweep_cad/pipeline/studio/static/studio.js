@@ -1,0 +1,356 @@
+// autosweep studio: the page. It reads the session's state from /api/state, sends each
+// correction to /api/op and redraws the photo, the model outline and the 3D view.
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+const TOKEN = document.querySelector('meta[name="studio-token"]').content;
+// The cookie set with this page authorizes what follows; the token leaves the address bar.
+history.replaceState(null, '', '/');
+
+const $ = (id) => document.getElementById(id);
+const photoCanvas = $('photo-canvas');
+const photo = new Image();
+const tint = new Image();
+let state = null;
+let shownVersion = null;
+let boxing = false;
+let drag = null; // {x0, y0, x1, y1} in photo pixels while a box is drawn
+
+// ------------------------------------------------------------------ talking to the server
+async function send(body) {
+  setBusy(true, 'Working…');
+  try {
+    const r = await fetch('/api/op', {
+      method: 'POST',
+      headers: { 'Content-Type': 'application/json', 'X-Studio-Token': TOKEN },
+      body: JSON.stringify(body),
+    });
+    const ct = r.headers.get('Content-Type') || '';
+    if (!ct.startsWith('application/json')) {
+      show(state, null, (await r.text()).trim());
+      return;
+    }
+    const s = await r.json();
+    show(s, s.message, s.error);
+  } catch (err) {
+    show(state, null, `The studio did not answer (${err.message}); the last model is kept.`);
+  } finally {
+    setBusy(false);
+  }
+}
+
+async function refresh() {
+  const r = await fetch('/api/state', { headers: { 'X-Studio-Token': TOKEN } });
+  const s = await r.json();
+  show(s, `${s.name}: ${s.parts.length} part(s) from ${s.note}.`, null);
+}
+
+function setBusy(busy, text) {
+  document.body.dataset.state = busy ? 'busy' : 'ready';
+  for (const b of document.querySelectorAll('button')) {
+    if (busy) b.disabled = true;
+  }
+  if (busy && text) {
+    $('message').textContent = text;
+    $('message').className = '';
+  }
+  if (!busy && state) updateButtons(state);
+}
+
+// ------------------------------------------------------------------ showing a state
+function show(s, message, error) {
+  if (!s) return;
+  state = s;
+  document.body.dataset.version = String(s.version);
+  const m = $('message');
+  m.textContent = error || message || '';
+  m.className = error ? 'error' : '';
+  $('model-name').textContent = `— ${s.name}`;
+  $('confidence').textContent = s.confidence == null ? '' : `model confidence ${s.confidence.toFixed(2)}`;
+  fillParts(s);
+  fillMasks(s);
+  fillDimensionParts(s);
+  fillWarnings(s);
+  updateButtons(s);
+  $('footer').textContent =
+    `version ${s.version} (${s.note}; ${s.seconds.toFixed(1)} s) · ${s.size_mm.toFixed(1)} mm across · ` +
+    `focal ${s.focal_px} px (${s.focal_from}) · OUT: ${s.out}` + (s.saved ? ' · saved' : ' · not saved');
+  if (s.version !== shownVersion) {
+    shownVersion = s.version;
+    loadPictures(s.version);
+    loadModel(s.version);
+  }
+}
+
+function updateButtons(s) {
+  $('undo').disabled = !s.can_undo;
+  $('redo').disabled = !s.can_redo;
+  $('save').disabled = false;
+  $('revert').disabled = !s.has_saved;
+  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #dim-apply')) {
+    b.disabled = false;
+  }
+  for (const a of document.querySelectorAll('.downloads a')) {
+    a.href = `/files/${a.dataset.file}?download=1&v=${s.version}`;
+  }
+}
+
+function cell(row, text, cls) {
+  const td = document.createElement('td');
+  td.textContent = text;
+  if (cls) td.className = cls;
+  row.appendChild(td);
+  return td;
+}
+
+function swatch(row, colour) {
+  const td = cell(row, '');
+  const span = document.createElement('span');
+  span.className = 'swatch';
+  span.style.background = colour;
+  td.appendChild(span);
+}
+
+function button(row, text, onClick, data) {
+  const td = cell(row, '');
+  const b = document.createElement('button');
+  b.textContent = text;
+  Object.assign(b.dataset, data);
+  b.addEventListener('click', onClick);
+  td.appendChild(b);
+}
+
+function fillParts(s) {
+  const body = $('parts').tBodies[0];
+  body.replaceChildren();
+  for (const p of s.parts) {
+    const row = body.insertRow();
+    row.dataset.part = p.name;
+    swatch(row, p.colour);
+    cell(row, p.name);
+    cell(row, p.kind);
+    cell(row, p.parent || '—');
+    cell(row, p.box_mm.map((v) => v.toFixed(1)).join(' × '), 'num size');
+    cell(row, p.profile_mm, 'num');
+    cell(row, p.length_mm.toFixed(1), 'num length');
+    const c = cell(row, p.confidence == null ? '—' : p.confidence.toFixed(2), 'num conf');
+    if (p.confidence != null && p.confidence < 0.5) c.classList.add('low');
+    button(row, 'Delete', () => send({ op: 'delete_part', part: p.name }), { deletePart: p.name });
+  }
+}
+
+const CLASSES = ['cylinder_body', 'cylinder_profile', 'cuboid_body', 'cuboid_profile'];
+
+function fillMasks(s) {
+  const body = $('masks').tBodies[0];
+  body.replaceChildren();
+  for (const m of s.masks) {
+    const row = body.insertRow();
+    row.dataset.mask = m.name;
+    swatch(row, m.colour);
+    cell(row, m.name);
+    const td = cell(row, '');
+    const sel = document.createElement('select');
+    sel.setAttribute('aria-label', `class of ${m.name}`);
+    sel.dataset.mask = m.name;
+    for (const c of CLASSES) {
+      const o = new Option(c.replace('_', ' '), c, c === m.cls, c === m.cls);
+      sel.add(o);
+    }
+    sel.addEventListener('change', () => send({ op: 'set_class', mask: m.name, cls: sel.value }));
+    td.appendChild(sel);
+    cell(row, m.score == null ? 'given' : m.score.toFixed(2), 'num');
+    cell(row, String(m.area), 'num');
+    cell(row, m.part || '—');
+    button(row, 'Delete', () => send({ op: 'delete_mask', mask: m.name }), { deleteMask: m.name });
+  }
+}
+
+function fillDimensionParts(s) {
+  const sel = $('dim-part');
+  const keep = sel.value;
+  sel.replaceChildren(new Option('the whole model', ''));
+  for (const p of s.parts) sel.add(new Option(p.name, p.name));
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+}
+
+function fillWarnings(s) {
+  $('warning-count').textContent = String(s.warnings.length);
+  $('warnings').replaceChildren(...s.warnings.map((w) => {
+    const li = document.createElement('li');
+    li.textContent = w;
+    return li;
+  }));
+}
+
+// ------------------------------------------------------------------ the photo and its masks
+function loadPictures(v) {
+  $('overlay').src = `/files/overlay.png?v=${v}`;
+  tint.src = `/masks.png?v=${v}`;
+  if (!photo.src) photo.src = '/photo.png';
+}
+photo.onload = drawPhoto;
+tint.onload = drawPhoto;
+
+function drawPhoto() {
+  if (!photo.complete || !photo.naturalWidth) return;
+  const c = photoCanvas;
+  if (c.width !== photo.naturalWidth || c.height !== photo.naturalHeight) {
+    c.width = photo.naturalWidth;
+    c.height = photo.naturalHeight;
+    c.style.aspectRatio = `${c.width} / ${c.height}`;
+  }
+  const g = c.getContext('2d');
+  g.drawImage(photo, 0, 0);
+  if ($('show-masks').checked && tint.complete && tint.naturalWidth) g.drawImage(tint, 0, 0);
+  if ($('show-masks').checked && state) drawLabels(g);
+  if (drag) {
+    g.lineWidth = Math.max(2, c.width / 256);
+    g.setLineDash([8, 5]);
+    g.strokeStyle = '#ffffff';
+    g.strokeRect(drag.x0, drag.y0, drag.x1 - drag.x0, drag.y1 - drag.y0);
+    g.strokeStyle = '#1f77b4';
+    g.lineDashOffset = 6;
+    g.strokeRect(drag.x0, drag.y0, drag.x1 - drag.x0, drag.y1 - drag.y0);
+    g.setLineDash([]);
+  }
+}
+
+function drawLabels(g) {
+  const size = Math.max(11, Math.round(photoCanvas.width / 40));
+  g.font = `600 ${size}px system-ui, "DejaVu Sans", sans-serif`;
+  g.textBaseline = 'middle';
+  const parts = Object.fromEntries(state.parts.map((p) => [p.name, p]));
+  for (const m of state.masks) {
+    if (!m.centre || (m.part && parts[m.part] && parts[m.part].masks[0] !== m.name)) continue;
+    const p = m.part ? parts[m.part] : null;
+    const text = p ? `${p.name} ${p.confidence == null ? '' : p.confidence.toFixed(2)}` : `${m.name} (no part)`;
+    const w = g.measureText(text).width;
+    const [x, y] = m.centre;
+    g.fillStyle = 'rgba(0, 0, 0, 0.6)';
+    g.fillRect(x - w / 2 - 4, y - size * 0.7, w + 8, size * 1.4);
+    g.fillStyle = '#ffffff';
+    g.fillText(text, x - w / 2, y);
+  }
+}
+
+function photoPoint(e) {
+  const r = photoCanvas.getBoundingClientRect();
+  const x = ((e.clientX - r.left) * photoCanvas.width) / r.width;
+  const y = ((e.clientY - r.top) * photoCanvas.height) / r.height;
+  return [Math.max(0, Math.min(photoCanvas.width, x)), Math.max(0, Math.min(photoCanvas.height, y))];
+}
+
+$('box-tool').addEventListener('click', () => {
+  boxing = !boxing;
+  $('box-tool').setAttribute('aria-pressed', String(boxing));
+  photoCanvas.classList.toggle('boxing', boxing);
+  $('message').textContent = boxing ? 'Drag a box around the missed part on the photo.' : '';
+  $('message').className = '';
+});
+photoCanvas.addEventListener('pointerdown', (e) => {
+  if (!boxing) return;
+  const [x, y] = photoPoint(e);
+  drag = { x0: x, y0: y, x1: x, y1: y, sx: x, sy: y };
+  photoCanvas.setPointerCapture(e.pointerId);
+});
+photoCanvas.addEventListener('pointermove', (e) => {
+  if (!drag) return;
+  const [x, y] = photoPoint(e);
+  Object.assign(drag, { x0: Math.min(drag.sx, x), y0: Math.min(drag.sy, y), x1: Math.max(drag.sx, x), y1: Math.max(drag.sy, y) });
+  drawPhoto();
+});
+photoCanvas.addEventListener('pointerup', () => {
+  if (!drag) return;
+  const box = [Math.floor(drag.x0), Math.floor(drag.y0), Math.ceil(drag.x1), Math.ceil(drag.y1)];
+  drag = null;
+  boxing = false;
+  $('box-tool').setAttribute('aria-pressed', 'false');
+  photoCanvas.classList.remove('boxing');
+  drawPhoto();
+  send({ op: 'box', box, cls: $('box-class').value });
+});
+$('show-masks').addEventListener('change', drawPhoto);
+
+// ------------------------------------------------------------------ the 3D view
+const view = $('view3d');
+let renderer = null;
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0xe9ecef);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x555555, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+scene.add(sun);
+const camera = new THREE.PerspectiveCamera(35, 1, 0.1, 1e5);
+camera.up.set(0, 0, 1); // the part graph's world: Z up, mm
+let controls = null;
+let model = null;
+try {
+  renderer = new THREE.WebGLRenderer({ canvas: view, antialias: true, preserveDrawingBuffer: true });
+  controls = new OrbitControls(camera, view);
+  controls.addEventListener('change', render);
+  new ResizeObserver(resize).observe(view);
+} catch (err) {
+  view.replaceWith(Object.assign(document.createElement('p'), { textContent: `The 3D view needs WebGL (${err.message}).` }));
+}
+
+function resize() {
+  const w = view.clientWidth;
+  const h = view.clientHeight;
+  if (!renderer || !w || !h) return;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+  render();
+}
+
+function render() {
+  if (renderer) renderer.render(scene, camera);
+}
+
+function loadModel(v) {
+  if (!renderer) return;
+  new GLTFLoader().load(
+    `/files/model.glb?v=${v}`,
+    (gltf) => {
+      if (v !== shownVersion) return;
+      const first = model === null;
+      if (model) scene.remove(model);
+      model = gltf.scene;
+      scene.add(model);
+      if (first) frame(model);
+      render();
+      view.dataset.loaded = String(v);
+    },
+    undefined,
+    (err) => show(state, null, `The 3D view could not read model.glb (${err.message || err}).`),
+  );
+}
+
+function frame(object) {
+  const box = new THREE.Box3().setFromObject(object);
+  const centre = box.getCenter(new THREE.Vector3());
+  const size = box.getSize(new THREE.Vector3()).length();
+  const dir = new THREE.Vector3(1.0, -1.6, 0.9).normalize();
+  camera.position.copy(centre).addScaledVector(dir, size * 1.6);
+  camera.near = size / 100;
+  camera.far = size * 100;
+  camera.updateProjectionMatrix();
+  sun.position.copy(camera.position).add(new THREE.Vector3(0, 0, size));
+  controls.target.copy(centre);
+  controls.update();
+}
+
+// ------------------------------------------------------------------ the buttons
+$('undo').addEventListener('click', () => send({ op: 'undo' }));
+$('redo').addEventListener('click', () => send({ op: 'redo' }));
+$('save').addEventListener('click', () => send({ op: 'save' }));
+$('revert').addEventListener('click', () => send({ op: 'revert' }));
+$('dimension').addEventListener('submit', (e) => {
+  e.preventDefault();
+  const text = $('dim-mm').value.trim();
+  const mm = text === '' ? null : Number(text);
+  send({ op: 'dimension', part: $('dim-part').value, measure: $('dim-measure').value, mm: Number.isFinite(mm) ? mm : null });
+});
+
+refresh().then(() => setBusy(false), (err) => show(state, null, `The studio did not answer (${err.message}).`));
