@@ -130,12 +130,13 @@ def _part_texture(rng: Rng, lib: PhotoLibrary, layout: str, ground: np.ndarray) 
 
 
 def _add_objects(
-    rng: Rng, lib: PhotoLibrary, graph: PartGraph, mesh: _SceneMesh, layout: str, ground: np.ndarray
+    rng: Rng, lib: PhotoLibrary, graph: PartGraph, mesh: _SceneMesh, layout: str, ground: np.ndarray, base: int = 0
 ) -> None:
+    """The parts of ``graph``, numbered from ``base`` (the parts already in the scene)."""
     for i, part in enumerate(graph.parts):
         m = mesh_part(part)
         tex, fin = _part_texture(rng, lib, layout, ground)
-        mesh.add(m.vertices, m.faces, Surface(PART, i, tex, *fin), m.regions, m.coords)
+        mesh.add(m.vertices, m.faces, Surface(PART, base + i, tex, *fin), m.regions, m.coords)
 
 
 def _ground(rng: Rng, layout: str) -> np.ndarray:
@@ -267,11 +268,7 @@ def make_photographic_scene(seed: int, size: int, families: tuple[str, ...] | No
     for _ in range(int(rng.choice(len(MORE_OBJECTS), p=MORE_OBJECTS))):
         more = _beside(rng, names, family, centre, radius, a)
         more = replace(more, parts=tuple(replace(p, name=f"{p.name}_{len(graph.parts)}") for p in more.parts))
-        base = len(graph.parts)
-        for i, part in enumerate(more.parts):
-            m = mesh_part(part)
-            tex, fin = _part_texture(rng, lib, layout, ground)
-            mesh.add(m.vertices, m.faces, Surface(PART, base + i, tex, *fin), m.regions, m.coords)
+        _add_objects(rng, lib, more, mesh, layout, ground, base=len(graph.parts))
         graph = replace(graph, parts=graph.parts + more.parts)
     graph = replace(
         graph, parts=tuple(replace(p, color=_hex(mesh.surfaces[i].texture.base)) for i, p in enumerate(graph.parts))
@@ -290,12 +287,7 @@ def make_photographic_scene(seed: int, size: int, families: tuple[str, ...] | No
         family=family,
         style="photographic",
         graph=graph,
-        vertices=np.concatenate(mesh.verts),
-        faces=np.concatenate(mesh.faces),
-        owner=np.concatenate(mesh.owner),
-        region=np.concatenate(mesh.region),
-        coords=np.concatenate(mesh.coords),
-        surfaces=tuple(mesh.surfaces),
+        **mesh.arrays(),
         lights=tuple(lights),
         ambient=ambient,
         post=post,

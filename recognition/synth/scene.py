@@ -174,6 +174,17 @@ class _SceneMesh:
         self.surfaces.append(surface)
         self.offset += len(v)
 
+    def arrays(self) -> dict:
+        """The :class:`Scene` fields this mesh holds, its groups concatenated."""
+        return {
+            "vertices": np.concatenate(self.verts),
+            "faces": np.concatenate(self.faces),
+            "owner": np.concatenate(self.owner),
+            "region": np.concatenate(self.region),
+            "coords": np.concatenate(self.coords),
+            "surfaces": tuple(self.surfaces),
+        }
+
 
 def _add_parts(rng: np.random.Generator, graph: PartGraph, mesh: _SceneMesh) -> None:
     """The object's parts, each with a texture and finish (often one for all)."""
@@ -371,12 +382,7 @@ def make_scene(
         family=family,
         style=style,
         graph=graph,
-        vertices=np.concatenate(mesh.verts),
-        faces=np.concatenate(mesh.faces),
-        owner=np.concatenate(mesh.owner),
-        region=np.concatenate(mesh.region),
-        coords=np.concatenate(mesh.coords),
-        surfaces=tuple(mesh.surfaces),
+        **mesh.arrays(),
         lights=tuple(lights),
         ambient=float(rng.uniform(0.1, 0.35)),
         post=post,
