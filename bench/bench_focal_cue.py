@@ -45,7 +45,7 @@ def _profile(scene: Path, classifier) -> list[float] | None:
     for fov in GRID_DEG:
         k = Intrinsics.square(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width, masks.height)
         try:
-            fitted = fit_all(masks, labels, k, [], curved)
+            fitted, _ = fit_all(masks, labels, k, [], curved)
         except Exception:
             fitted = []
         scores.append(silhouette_iou(fitted, k, target) if fitted else -1.0)

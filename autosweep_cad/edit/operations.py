@@ -343,7 +343,7 @@ def delete(graph: PartGraph, name: str) -> PartGraph:
         raise BadInputError(where, f"'{name}' has children ({', '.join(kids)}): delete or re-parent them first")
     if len(graph.parts) == 1:
         raise BadInputError(where, "cannot delete the only part")
-    return finish(replace(graph, parts=tuple(p for p in graph.parts if p.name != name)), (), where)
+    return finish(graph.keeping(n for n in graph.names if n != name), (), where)
 
 
 def add(graph: PartGraph, part: Part | dict[str, Any]) -> PartGraph:

@@ -80,21 +80,15 @@ def _describe(value: Any) -> str:
 def set_value(graph: PartGraph, path: str, value: Any, *, raw: str | None = None) -> PartGraph:
     """Set the field at dotted ``path`` (``body_0.profile.radius``) to ``value``.
 
-    The first name is a part (or ``name``/``camera`` of the graph). ``value`` must have
+    The first name is a part (or ``name``/``camera``/``relations`` of the graph;
+    ``relations=[]`` unties every part). ``value`` must have
     the JSON type of the value it replaces. Renaming a part renames its children's
     ``parent``. Children of a part whose shape changes are re-attached.
     """
     tokens = _tokens(path)
     doc = graph.to_dict()
     head = tokens[0]
-    if isinstance(head, str) and head in graph.names:
-        index = graph.names.index(head)
-        node: Any = doc["parts"][index]
-    elif head in ("name", "camera"):
-        node = doc
-        index = None
-    else:
-        raise BadInputError(path, f"no part named '{head}' (parts: {', '.join(graph.names)}; or name, camera)")
+    node, index = _head(graph, doc, head, path)
     keys = tokens[1:] if index is not None else tokens
     if not keys:
         raise BadInputError(path, "names a whole part: add a field, e.g. " + f"{head}.profile.radius")
@@ -121,6 +115,8 @@ def set_value(graph: PartGraph, path: str, value: Any, *, raw: str | None = None
         for pd in doc["parts"]:
             if pd["parent"] == head:
                 pd["parent"] = value
+        for rd in doc.get("relations", []):
+            rd["parts"] = [value if n == head else n for n in rd["parts"]]
     edited = PartGraph.from_dict(doc)
     if index is None:
         return finish(edited, (), f"--set {path}")
@@ -130,12 +126,24 @@ def set_value(graph: PartGraph, path: str, value: Any, *, raw: str | None = None
     return finish(edited, subtree(edited, new_name), f"--set {path}")
 
 
+def _head(graph: PartGraph, doc: dict, head: str | int, path: str) -> tuple[Any, int | None]:
+    """Where a path starts: a part's object and its index, or the graph's (index None)."""
+    if isinstance(head, str) and head in graph.names:
+        index = graph.names.index(head)
+        return doc["parts"][index], index
+    if head in ("name", "camera", "relations"):
+        doc.setdefault("relations", [])
+        return doc, None
+    raise BadInputError(path, f"no part named '{head}' (parts: {', '.join(graph.names)}; or name, camera, relations)")
+
+
 def _rename(graph: PartGraph, old: str, new: str) -> PartGraph:
     def one(p: Part) -> Part:
         p = replace(p, name=new) if p.name == old else p
         return replace(p, parent=new) if p.parent == old else p
 
-    return replace(graph, parts=tuple(one(p) for p in graph.parts))
+    relations = tuple(replace(r, parts=tuple(new if n == old else n for n in r.parts)) for r in graph.relations)
+    return replace(graph, parts=tuple(one(p) for p in graph.parts), relations=relations)
 
 
 def parse_set(text: str) -> tuple[str, Any, str]:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from autosweep_cad import __version__
 from autosweep_cad.errors import ExportError
-from autosweep_cad.graph import Circle, CurveKind, Part, PartGraph
+from autosweep_cad.graph import Circle, CurveKind, Part, PartGraph, RelationKind
 
 __all__ = ["SCRIPT_FILENAMES", "build123d_script", "cadquery_script", "write_scripts"]
 
@@ -69,10 +69,40 @@ def _part_params(part: Part) -> str:
     return "{\n" + "\n".join(lines) + "\n}"
 
 
+def _relations(graph: PartGraph) -> list[str]:
+    """Coaxial members' starts and directions as expressions of their anchor's, so that
+    moving or turning the anchor in the script carries the stack."""
+    out = []
+    for r in graph.relations:
+        if r.kind is not RelationKind.COAXIAL:
+            continue
+        a = graph.part(r.parts[0])
+        a0, a1 = a.trajectory.points[0], a.trajectory.points[-1]
+        d = [q - p for p, q in zip(a0, a1)]
+        n = math.sqrt(sum(c * c for c in d))
+        d = [c / n for c in d]
+        A = a.name.upper()
+        lines = [
+            f"# Coaxial with {a.name}: {', '.join(r.parts[1:])} lie on its axis line. Their starts and",
+            f'# directions follow {A}["start"] and {A}["direction"], so editing those moves them all.',
+        ]
+        for name in r.parts[1:]:
+            m = graph.part(name)
+            m0, m1 = m.trajectory.points[0], m.trajectory.points[-1]
+            along = sum((q - p) * c for p, q, c in zip(a0, m0, d))
+            sign = "" if sum((q - p) * c for p, q, c in zip(m0, m1, d)) >= 0 else "-"
+            M = name.upper()
+            lines.append(f'{M}["direction"] = tuple({sign}c for c in {A}["direction"])')
+            lines.append(f'{M}["start"] = tuple(s + {_num(along)} * c for s, c in zip({A}["start"], {A}["direction"]))')
+        out.append("\n".join(lines))
+    return out
+
+
 def _params(graph: PartGraph) -> str:
     out = []
     for p in graph.parts:
         out.append(f"{p.name.upper()} = {_part_params(p)}")
+    out.extend(_relations(graph))
     table = ",\n".join(f"    {p.name!r}: {p.name.upper()}" for p in graph.parts)
     out.append(f"PARTS = {{\n{table},\n}}")
     return "\n\n".join(out)

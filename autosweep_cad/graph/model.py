@@ -44,6 +44,8 @@ __all__ = [
     "PartKind",
     "Profile",
     "Rectangle",
+    "Relation",
+    "RelationKind",
     "Trajectory",
     "TrajectoryPlane",
     "graph_schema",
@@ -109,6 +111,27 @@ class Rectangle:
 
 
 Profile = Circle | Rectangle
+
+
+class RelationKind(str, Enum):
+    """How parts of one object are tied together beyond their parent chains."""
+
+    #: The parts' straight axes lie on one line: the first part's (the anchor's). Edits
+    #: carry the other members with the anchor and keep them on its axis line.
+    COAXIAL = "coaxial"
+
+
+@dataclass(frozen=True)
+class Relation:
+    """A relation between ``parts`` (two or more, by name; the first is the anchor)."""
+
+    kind: RelationKind
+    parts: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind.value, "parts": list(self.parts)}
+
+
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 _KIND_OF_SHAPE = {"circle": PartKind.CYLINDER, "rectangle": PartKind.CUBOID}
 
@@ -182,6 +205,8 @@ class PartGraph:
     schema: str = field(default=SCHEMA_ID)
     #: How far recognition trusts the whole model, 0..1 (see :class:`Part`).
     confidence: float | None = None
+    #: Relations between parts (optional; written only when there are some).
+    relations: tuple[Relation, ...] = ()
 
     def part(self, name: str) -> Part:
         for p in self.parts:
@@ -203,7 +228,22 @@ class PartGraph:
         if self.confidence is not None:
             out["confidence"] = self.confidence
         out["parts"] = [p.to_dict() for p in self.parts]
+        if self.relations:
+            out["relations"] = [r.to_dict() for r in self.relations]
         return out
+
+    def keeping(self, names: Any) -> PartGraph:
+        """The graph with only the parts named in ``names`` (order kept), each relation
+        narrowed to its kept members and dropped when fewer than two are left."""
+        from dataclasses import replace
+
+        keep = set(names)
+        relations = []
+        for r in self.relations:
+            members = tuple(n for n in r.parts if n in keep)
+            if len(members) >= 2:
+                relations.append(Relation(r.kind, members))
+        return replace(self, parts=tuple(p for p in self.parts if p.name in keep), relations=tuple(relations))
 
     def to_json(self) -> str:
         return _dumps(self.to_dict()) + "\n"
@@ -460,6 +500,9 @@ def _graph_from_valid_dict(doc: dict[str, Any]) -> PartGraph:
         camera=camera,
         name=doc.get("name", "model"),
         confidence=None if conf is None else float(conf),
+        relations=tuple(
+            Relation(RelationKind(r["kind"]), tuple(str(n) for n in r["parts"])) for r in doc.get("relations", [])
+        ),
     )
 
 
@@ -475,6 +518,7 @@ def _check_rules(graph: PartGraph) -> None:
     for p in graph.parts:
         _check_part(p, names, np)
     _check_parent_chains(graph)
+    _check_relations(graph)
     if graph.camera is not None:
         _check_camera(graph.camera, np)
 
@@ -517,6 +561,22 @@ def _check_parent_chains(graph: PartGraph) -> None:
                 raise PartGraphError(f"{start}.parent", f"parent cycle {' -> '.join([*chain, node])}")
             chain.append(node)
             node = parent_of[node]
+
+
+def _check_relations(graph: PartGraph) -> None:
+    """Relations name existing parts, each once; coaxial parts have straight axes."""
+    names = set(graph.names)
+    for i, r in enumerate(graph.relations):
+        where = f"relations[{i}].parts"
+        for n in r.parts:
+            if n not in names:
+                raise PartGraphError(where, f"no part named '{n}'")
+        if len(set(r.parts)) != len(r.parts):
+            raise PartGraphError(where, "a part is named twice")
+        if r.kind is RelationKind.COAXIAL:
+            for n in r.parts:
+                if graph.part(n).trajectory.curve is not CurveKind.LINE:
+                    raise PartGraphError(where, f"'{n}' is not straight, so it has no axis line to share")
 
 
 def _check_camera(camera: Camera, np: Any) -> None:

@@ -65,4 +65,5 @@ def placed(graph: PartGraph, rotation: np.ndarray, offset: np.ndarray, *, prefix
     for p in graph.parts:
         moved = transformed(p, rotation, offset)
         parts.append(replace(moved, name=prefix + p.name, parent=None if p.parent is None else prefix + p.parent))
-    return replace(graph, parts=tuple(parts)).validated()
+    relations = tuple(replace(r, parts=tuple(prefix + n for n in r.parts)) for r in graph.relations)
+    return replace(graph, parts=tuple(parts), relations=relations).validated()

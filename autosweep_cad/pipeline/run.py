@@ -135,7 +135,7 @@ def _trusted(
                 "--min-confidence", f"no part found at or above {min_confidence:g} (the most trusted has {best:.2f})"
             )
         if gone:
-            graph = replace(graph, parts=tuple(p for p in graph.parts if p.name not in gone))
+            graph = graph.keeping(p.name for p in graph.parts if p.name not in gone)
             seen = parts_seen(graph)
             conf = confidence(graph, masks, sources, scores, seen=seen)
     parts = tuple(

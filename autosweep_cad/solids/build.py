@@ -202,7 +202,6 @@ def build_what_builds(graph: PartGraph) -> tuple[Model, list[str]]:
     failure, not the user's input, and loses that part, not the photo. A graph a user
     wrote goes through :func:`build_model`, where the same failure is reported. Raises
     NothingFoundError when no part is left."""
-    from dataclasses import replace
 
     built: list[BuiltPart] = []
     gone: set[str] = set()
@@ -219,5 +218,5 @@ def build_what_builds(graph: PartGraph) -> tuple[Model, list[str]]:
             warnings.append(f"{p.name}: dropped ({err.what})")
     if not built:
         raise NothingFoundError("model", "no part could be built: " + "; ".join(warnings))
-    kept = replace(graph, parts=tuple(bp.part for bp in built)) if gone else graph
+    kept = graph.keeping(bp.part.name for bp in built) if gone else graph
     return Model(graph=kept, parts=tuple(built)), warnings

@@ -20,6 +20,8 @@ from autosweep_cad.graph import (
     PartKind,
     Profile,
     Rectangle,
+    Relation,
+    RelationKind,
     Trajectory,
     TrajectoryPlane,
     Vec3,
@@ -32,6 +34,7 @@ from recognition.modeling.profile_fit import (
     Circle3D,
     Rect3D,
 )
+from recognition.modeling.relations import Coaxial, coaxial_pair, reach_hidden
 from recognition.modeling.sweep import SweptAxis
 
 TRAJECTORY_POINTS = 24
@@ -70,8 +73,10 @@ def _depth_at(fitted: dict[str, Fitted], members: list[str], k: Intrinsics, at: 
     return float(centres[int(np.argmin(np.linalg.norm(k.project(centres) - at, axis=1))), 2])
 
 
-def place_by_contact(fitted: dict[str, Fitted], unions: dict[str, np.ndarray], k: Intrinsics, height: int) -> None:
-    """Put touching parts at a common depth (in place).
+def place_by_contact(
+    fitted: dict[str, Fitted], unions: dict[str, np.ndarray], k: Intrinsics, height: int, *, coaxial: bool = True
+) -> list[Coaxial]:
+    """Put touching parts at a common depth (in place); returns the coaxial pairs used.
 
     Every part with a profile is fitted with the profile at the same reference depth, so
     stacked parts (a lamp's base and shade, with the stem between) come out at unrelated
@@ -90,8 +95,9 @@ def place_by_contact(fitted: dict[str, Fitted], unions: dict[str, np.ndarray], k
     groups: dict[str, list[str]] = {}
     for n in fitted:
         groups.setdefault(root(n), []).append(n)
+    pairs: list[Coaxial] = []
     if len(groups) < 2:
-        return
+        return pairs
     reach = max(1, int(round(CONTACT_GAP * height)))
     mask = {g: np.logical_or.reduce([unions[n] for n in members]) for g, members in groups.items()}
     grown = {g: binary_dilation(m, iterations=reach) for g, m in mask.items()}
@@ -106,15 +112,24 @@ def place_by_contact(fitted: dict[str, Fitted], unions: dict[str, np.ndarray], k
                 if count and (best is None or count > best[2]):
                     best = (g, p, count, touch)
         if best is None:
-            return
+            return pairs
         g, p, _, touch = best
         ys, xs = np.nonzero(touch)
         at = np.array([xs.mean(), ys.mean()]) + 0.5
         s = _depth_at(fitted, groups[p], k, at) / _depth_at(fitted, groups[g], k, at)
+        pair = coaxial_pair(fitted, groups[g], groups[p], k, s) if coaxial else None
+        if pair is not None:
+            s = pair.scale
+            pairs.append(pair)
         for n in groups[g]:
             fitted[n] = _scaled_fit(fitted[n], s)
+        if pair is not None:
+            # A stem of either group may run on, hidden, into the other's coaxial part.
+            reach_hidden(fitted, groups[p], pair.moved, unions[pair.moved], k)
+            reach_hidden(fitted, groups[g], pair.fixed, unions[pair.fixed], k)
         placed.append(g)
         todo.remove(g)
+    return pairs
 
 
 def part_names(fitted: list[Fitted]) -> dict[str, str]:
@@ -131,25 +146,28 @@ def part_names(fitted: list[Fitted]) -> dict[str, str]:
     return names_of
 
 
-def _validated_dropping(parts: list[Part], cam: Camera, name: str, warnings: list[str]) -> PartGraph:
+def _validated_dropping(
+    parts: list[Part], cam: Camera, name: str, warnings: list[str], relations: tuple[Relation, ...] = ()
+) -> PartGraph:
     """The validated graph. A part the fit left outside the graph's rules (a size below
     the floor, say) is dropped with its attached parts and a warning; the rest stands.
 
     None of this is the user's input: with every part dropped there is nothing found
     (exit 3), and a rule broken by no part (the fitted camera) is an internal error."""
+    graph = PartGraph(parts=tuple(parts), camera=cam, name=name, relations=relations)
     while True:
         try:
-            return PartGraph(parts=tuple(parts), camera=cam, name=name).validated()
+            return graph.validated()
         except PartGraphError as err:
             bad = err.where.split(".", 1)[0]
-            if bad not in {p.name for p in parts}:
+            if bad not in graph.names:
                 raise AutosweepError("model", f"the fitted part graph is invalid ({err})") from err
-            gone = {bad} | {p.name for p in parts if p.parent == bad}
-            if len(gone) == len(parts):
+            gone = {bad} | {p.name for p in graph.parts if p.parent == bad}
+            if len(gone) == len(graph.parts):
                 raise NothingFoundError(
                     "masks", f"no part could be modeled ({', '.join(sorted(gone))} dropped: {err.what})"
                 ) from err
-            parts = [p for p in parts if p.name not in gone]
+            graph = graph.keeping(p.name for p in graph.parts if p.name not in gone)
             warnings.append(f"{', '.join(sorted(gone))}: dropped ({err.what})")
 
 
@@ -163,11 +181,25 @@ def to_graph(
     warnings: list[str],
     *,
     review: Callable[[Part], Part] | None = None,
+    coaxial: tuple[tuple[str, ...], ...] = (),
 ) -> PartGraph:
+    """The fitted parts as a validated graph in the world frame (Z up: the first
+    profile's outward normal; origin under the object; largest dimension ``size_mm``).
+    ``coaxial`` lists sets of bodies (mask names) on one axis: each becomes a coaxial
+    relation anchored at its lowest part (the base a stack stands on), less any member
+    that is no longer straight."""
     first = next((f.profile for f in fitted if f.profile is not None), None)
     # Up: the first profile's outward normal; with none (side views only), the image's up.
     up = first.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
     up /= np.linalg.norm(up)
+    # A stack's shared axis is the better up (and keeps it exactly vertical, so moving a
+    # part up the stack keeps it on the axis): the longest set's, turned to agree.
+    fits = {f.body.name: f for f in fitted}
+    stack = max((c for c in coaxial if all(b in fits for b in c)), key=len, default=None)
+    if stack is not None:
+        c = fits[stack[0]].swept.centres
+        axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
+        up = axis if axis @ up >= 0 else -axis
     x = np.array([1.0, 0, 0]) - up[0] * up
     if np.linalg.norm(x) < 1e-6:
         x = np.array([0, 1.0, 0]) - up[1] * up
@@ -224,7 +256,15 @@ def to_graph(
     m[:3, :3] = basis.T
     m[:3, 3] = -basis.T @ origin_cam
     cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(_row4(row) for row in m))
-    return _validated_dropping(parts, cam, name, warnings)
+    by_name = {p.name: p for p in parts}
+    relations = []
+    for bodies in coaxial:
+        members = [by_name[names_of[b]] for b in bodies if b in names_of and names_of[b] in by_name]
+        members = [p for p in members if p.trajectory.curve is CurveKind.LINE]
+        if len(members) >= 2:
+            members.sort(key=lambda p: min(pt[2] for pt in p.trajectory.points))
+            relations.append(Relation(RelationKind.COAXIAL, tuple(p.name for p in members)))
+    return _validated_dropping(parts, cam, name, warnings, tuple(relations))
 
 
 #: Ever smoother, sparser trajectories tried when a fitted curve bends tighter than its

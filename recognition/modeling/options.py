@@ -23,6 +23,10 @@ class ModelingOptions:
     handle.
     ``coaxial_carry``: a wide profile-less body centred on its parent's axis carries
     that axis on (:func:`recognition.modeling.attachments.coaxial_ends`).
+    ``coaxial``: a part whose straight axis lines up with a touching part's is placed on
+    that axis, a stem hidden under it carried on to meet it, and the two snapped onto one
+    line and recorded as coaxial (:mod:`recognition.modeling.relations`); off, touching
+    parts are placed by their contact alone.
     ``plane_search``: a curved axis is lifted onto the plane about the profile's axis
     whose sweep has the steadiest sizes; off, onto the first candidate (the plane that
     faces the camera).
@@ -33,5 +37,6 @@ class ModelingOptions:
     contact_placement: bool = True
     legs: bool = True
     coaxial_carry: bool = True
+    coaxial: bool = True
     plane_search: bool = True
     review: Callable[[Part], Part] | None = None

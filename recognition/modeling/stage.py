@@ -35,6 +35,7 @@ from recognition.modeling.fitted import Fitted
 from recognition.modeling.focal import FOV_RANGE_DEG, estimate_focal
 from recognition.modeling.labelling import label_instances
 from recognition.modeling.options import ModelingOptions
+from recognition.modeling.relations import coaxial_clusters, snap_coaxial
 from recognition.modeling.side_view import fit_box_side, fit_side_view
 
 __all__ = [
@@ -91,9 +92,10 @@ def fit_all(
     warnings: list[str],
     curved: dict[str, float] | None = None,
     options: ModelingOptions = ModelingOptions(),
-) -> list[Fitted]:
+) -> tuple[list[Fitted], list[list[str]]]:
     """Every body fitted in the camera frame: those with a profile first, then the
-    profile-less ones (hung from a parent, or seen from the side), then placed at one depth."""
+    profile-less ones (hung from a parent, or seen from the side), then placed at one
+    depth; and the sets of bodies on one axis (snapped onto it)."""
     curved = curved or {}
     fitted: dict[str, Fitted] = {}
     unions: dict[str, np.ndarray] = {}
@@ -115,9 +117,13 @@ def fit_all(
     legs_on_common_ground(fitted, k)
     for name, f in fitted.items():
         unions.setdefault(name, f.body.mask)
-    if options.contact_placement:
-        place_by_contact(fitted, unions, k, masks.height)
-    return list(fitted.values())
+    pairs = (
+        place_by_contact(fitted, unions, k, masks.height, coaxial=options.coaxial) if options.contact_placement else []
+    )
+    clusters = coaxial_clusters(fitted, pairs, k) if options.coaxial else []
+    for cluster in clusters:
+        snap_coaxial(fitted, cluster)
+    return list(fitted.values()), clusters
 
 
 def _fit_profileless(
@@ -251,6 +257,8 @@ class FittedParts:
     warnings: tuple[str, ...]
     seconds: dict
     options: ModelingOptions = ModelingOptions()
+    #: Sets of bodies (mask names) whose axes were snapped onto one line.
+    coaxial: tuple[tuple[str, ...], ...] = ()
 
 
 def fit_parts(
@@ -275,13 +283,25 @@ def fit_parts(
     t_classify = time.perf_counter()
     f = estimate_focal(masks, labels, cx, cy) if focal_px is None else float(focal_px) * work_scale
     t2 = time.perf_counter()
-    fitted = fit_all(masks, labels, Intrinsics.square(f, masks.width, masks.height, cx, cy), warnings, curved, options)
+    fitted, coaxial = fit_all(
+        masks, labels, Intrinsics.square(f, masks.width, masks.height, cx, cy), warnings, curved, options
+    )
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
     t3 = time.perf_counter()
     seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2}
     # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
-    return FittedParts(tuple(fitted), f / work_scale, full_w, full_h, estimated, tuple(warnings), seconds, options)
+    return FittedParts(
+        tuple(fitted),
+        f / work_scale,
+        full_w,
+        full_h,
+        estimated,
+        tuple(warnings),
+        seconds,
+        options,
+        tuple(tuple(c) for c in coaxial),
+    )
 
 
 def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: str = "model") -> ModelingResult:
@@ -289,7 +309,17 @@ def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: 
     t0 = time.perf_counter()
     warnings = list(fit.warnings)
     k = Intrinsics.square(fit.focal_px, fit.width, fit.height)
-    graph = to_graph(list(fit.fitted), k, fit.width, fit.height, size_mm, name, warnings, review=fit.options.review)
+    graph = to_graph(
+        list(fit.fitted),
+        k,
+        fit.width,
+        fit.height,
+        size_mm,
+        name,
+        warnings,
+        review=fit.options.review,
+        coaxial=fit.coaxial,
+    )
     seconds = {**fit.seconds, "graph": time.perf_counter() - t0}
     names_of = part_names(list(fit.fitted))
     sources: dict[str, tuple[str, ...]] = {

@@ -549,3 +549,34 @@ def test_curved_axis_plane_is_found_not_assumed(tmp_path):
     searched = error()
     facing = error(ModelingOptions(plane_search=False))
     assert searched < 0.05 and searched < 0.6 * facing
+
+
+@pytest.mark.parametrize("seed", [6, 7])
+def test_a_lamp_is_modeled_as_one_coaxial_stack(tmp_path, seed):
+    # The base and the shade are each fitted with their profile at its own scale, and
+    # placing them by where their masks touch puts the shade at the depth of the stem's
+    # visible end. Their projected axes lie on one line, so the shade is placed on the
+    # base's axis instead, snapped onto one line with it and recorded as coaxial,
+    # anchored at the base.
+    from autosweep_cad.graph import RelationKind
+    from autosweep_cad.pipeline.evaluate import chamfer_error
+
+    d = _scene(tmp_path, "lamp", seed)
+    truth, pts = _truth_and_surface(d)
+    masks = read_masks(d / "masks")
+
+    def fit(options: ModelingOptions = ModelingOptions()):
+        res = model_from_masks(masks, focal_px=truth.camera.fx, options=options)
+        return res.graph, chamfer_error(res.graph, pts, np.random.default_rng(0))
+
+    graph, err = fit()
+    (rel,) = graph.relations
+    assert rel.kind is RelationKind.COAXIAL and len(rel.parts) == 3
+    anchor = graph.part(rel.parts[0])
+    assert anchor.parent is None and min(p[2] for p in anchor.trajectory.points) == pytest.approx(0.0, abs=1e-6)
+    for name in rel.parts:  # the stack stands upright in the world frame
+        p = np.array(graph.part(name).trajectory.points)
+        assert np.abs(p[:, :2] - anchor.trajectory.points[0][:2]).max() < 1e-6, name
+    loose, err_loose = fit(ModelingOptions(coaxial=False))
+    assert loose.relations == ()
+    assert err <= 0.01 and err < 0.75 * err_loose
