@@ -97,18 +97,74 @@ def bridged_to(parent: Fitted, swept: SweptAxis) -> SweptAxis:
     return SweptAxis(centres, tangents, sizes)
 
 
-def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
-    """A profile-less body: its skeleton lifted onto the parent's axis plane."""
+#: A handle is seen in front of its parent when this share of its mask lies inside the
+#: parent's outline (its convex hull): it hides part of the parent.
+FRONT_SHARE = 0.15
+#: Turns (degrees) of the plane through the parent's axis tried for a handle in front.
+HANDLE_TURNS_DEG = tuple(range(0, 85, 5))
+
+
+def _in_front(body: Instance, parent: Fitted) -> bool:
+    import cv2
+
+    ys, xs = np.nonzero(parent.body.mask)
+    if len(xs) < 3 or not body.mask.any():
+        return False
+    hull = cv2.convexHull(np.column_stack([xs, ys]).astype(np.int32))
+    inside = np.zeros(body.mask.shape, np.uint8)
+    cv2.fillConvexPoly(inside, hull, 1)
+    return float((inside.astype(bool) & body.mask).sum()) >= FRONT_SHARE * float(body.mask.sum())
+
+
+def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """The normal of the plane through the parent's axis that the handle lies in.
+
+    Beside or behind its parent a handle is seen nearly in profile, and the plane that
+    faces the camera (``parent.ref``) is kept. One seen in front hides part of its parent,
+    and its ends, where it meets the parent, are seen inside the parent's outline: in the
+    facing plane they would lift to points inside the parent. The plane is turned about
+    the axis, towards the camera, until both ends lift onto the parent's surface (paper
+    §5.4: a profile-less part starts from its contact with the built body)."""
     pc = parent.swept.centres
-    axis_dir = pc[-1] - pc[0]
-    axis_dir /= np.linalg.norm(axis_dir)
-    plane_n = parent.ref
+    a = pc[-1] - pc[0]
+    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12 or not _in_front(body, parent):
+        return parent.ref
+    a /= np.linalg.norm(a)
+    ref = parent.ref - (parent.ref @ a) * a
+    ref /= np.linalg.norm(ref)
+    side = np.cross(a, ref)
+    best, best_cost = parent.ref, math.inf
+    for deg in HANDLE_TURNS_DEG:
+        for sign in (1.0, -1.0) if deg else (1.0,):
+            t = math.radians(sign * deg)
+            n = math.cos(t) * ref + math.sin(t) * side
+            if np.any(np.abs(k.ray(path2) @ n) < 1e-3 * np.linalg.norm(k.ray(path2), axis=1)):
+                continue
+            pts3 = onto_plane(path2, pc[0], n, k)
+            if np.any(pts3[:, 2] <= 0):
+                continue
+            ends = _end_offsets(parent, pts3)
+            mid = pts3[len(pts3) // 2]
+            foot = ends[0][0]
+            if deg and mid[2] >= foot[2]:
+                continue  # this turn puts the handle behind its parent
+            cost = sum(((d - r) / max(r, 1e-12)) ** 2 for _, _, d, r in ends)
+            if cost < best_cost:
+                best, best_cost = n, cost
+    return best
+
+
+def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
+    """A profile-less body: its skeleton lifted onto a plane through the parent's axis
+    (:func:`handle_plane`)."""
+    pc = parent.swept.centres
     parent2 = k.project(pc)
     # Start the skeleton at its end nearest the parent's axis.
     path2 = axis_mod.skeleton_path(body.mask, parent2[len(parent2) // 2])
     if len(path2) < 4:
         return None
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
+    plane_n = handle_plane(body, parent, path2, k)
     pts3 = onto_plane(path2, pc[0], plane_n, k)
     # Radius: half the mask width at the middle of the path, as a circle at that depth.
     mid = len(path2) // 2

@@ -155,7 +155,9 @@ def fit_body(
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
     path2 = extend_to_boundary(path2, union)
     planes = plane_candidates(a, ref) if isinstance(prof, Circle3D) else [prof.v, prof.u]
-    swept, ref = lift_in_best_plane(path2, start, planes if options.plane_search else planes[:1], union, k, size0, half)
+    swept, ref = lift_in_best_plane(
+        path2, start, planes if options.plane_search else planes[:1], union, k, size0, half, recentre=options.recentre
+    )
     curved_fit = Fitted(body, kind, swept, ref, False, prof)
     if sure:
         return curved_fit

@@ -27,6 +27,9 @@ class ModelingOptions:
     that axis, a stem hidden under it carried on to meet it, and the two snapped onto one
     line and recorded as coaxial (:mod:`recognition.modeling.relations`); off, touching
     parts are placed by their contact alone.
+    ``recentre``: a curved axis's frames are moved to the middle of the mask across the
+    axis and smoothed, iterated with the sizes (:func:`recognition.modeling.sweep.recentred`);
+    off, the frames stay on the lifted skeleton.
     ``plane_search``: a curved axis is lifted onto the plane about the profile's axis
     whose sweep has the steadiest sizes; off, onto the first candidate (the plane that
     faces the camera).
@@ -38,5 +41,6 @@ class ModelingOptions:
     legs: bool = True
     coaxial_carry: bool = True
     coaxial: bool = True
+    recentre: bool = True
     plane_search: bool = True
     review: Callable[[Part], Part] | None = None

@@ -83,11 +83,22 @@ def _size_roughness(swept: SweptAxis, capped_start: bool = True) -> float:
 
 
 def lift_in_best_plane(
-    path2, start, normals, union, k, size0, half, *, capped_start: bool = True, hold_end: bool = True
+    path2,
+    start,
+    normals,
+    union,
+    k,
+    size0,
+    half,
+    *,
+    capped_start: bool = True,
+    hold_end: bool = True,
+    recentre: bool = True,
 ) -> tuple[SweptAxis, np.ndarray]:
     """The curved sweep in whichever candidate plane through ``start`` gives the
     steadiest sizes (:func:`_size_roughness`), and that plane's normal; the first
-    candidate when none lifts cleanly."""
+    candidate when none lifts cleanly. ``recentre``: the chosen sweep's frames are then
+    re-centred in that plane (:func:`recognition.modeling.sweep.recentred`)."""
     best, best_score = None, math.inf
     for n in normals:
         pts3 = lift(path2, start, n, k)
@@ -105,4 +116,35 @@ def lift_in_best_plane(
         pts3[0] = start
         best = (pts3, normals[0])
     pts3, n = best
-    return sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end, inscribed_end=hold_end), n
+    plain = sweep_axis(pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end, inscribed_end=hold_end)
+    if not recentre:
+        return plain, n
+    moved = sweep_axis(
+        pts3, union, k, ref=n, size0=size0, half=half, hold_end=hold_end, inscribed_end=hold_end, recentre=n
+    )
+    # Re-centred frames can bend the axis tighter than its sections are wide, and such a
+    # sweep is smoothed or thinned later at a cost to the whole part: keep it only where
+    # it bends no tighter than before (or stays clear of its sections).
+    scale = max(half) if half else 1.0
+    if bend_ratio(moved, scale) <= max(bend_ratio(plain, scale), RECENTRE_BEND_OK):
+        return moved, n
+    return plain, n
+
+
+#: A sweep whose sections reach at most this share of the axis's bend radius is clear
+#: of itself however its re-centring changed the bend.
+RECENTRE_BEND_OK = 0.5
+
+
+def bend_ratio(swept: SweptAxis, scale: float = 1.0) -> float:
+    """The largest section half-size over the local bend radius along the axis (a sweep
+    folds onto itself from 1)."""
+    c = swept.centres
+    if len(c) < 3:
+        return 0.0
+    a, b = c[1:-1] - c[:-2], c[2:] - c[1:-1]
+    la, lb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+    cosang = np.clip(np.sum(a * b, axis=1) / np.maximum(la * lb, 1e-300), -1.0, 1.0)
+    # Curvature from the turn over the mean step: angle / step.
+    curv = np.arccos(cosang) / np.maximum(0.5 * (la + lb), 1e-300)
+    return float(np.max(curv * swept.sizes[1:-1] * scale))

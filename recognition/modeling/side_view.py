@@ -89,6 +89,7 @@ def fit_side_view(
             (r0, r0) if square else None,
             capped_start=False,
             hold_end=False,
+            recentre=options.recentre,
         )
     if not square:
         sizes = swept.sizes.copy()

@@ -99,6 +99,7 @@ def sweep_axis(
     frames: int = FRAMES,
     hold_end: bool = True,
     inscribed_end: bool = False,
+    recentre: np.ndarray | None = None,
 ) -> SweptAxis:
     """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
 
@@ -107,10 +108,15 @@ def sweep_axis(
     from ``half``). The first frame keeps ``size0`` (it is the fitted profile).
     ``hold_end``: sizes in the end-cap zone follow the side frames' trend
     (:func:`_hold_end`); ``inscribed_end``: and are kept inside the mask there.
+    ``recentre``: the normal of the plane the axis lies in; the frame centres are then
+    moved in it to the middle of the mask across the axis and smoothed, iterated with the
+    sizes (:func:`recentred`).
     """
     from recognition.modeling.axis import resample
 
     pts = resample(axis, frames)
+    if recentre is not None:
+        pts = recentred(pts, mask, k, recentre, ref=ref, half=half)
     tang = np.gradient(pts, axis=0)
     norms = np.linalg.norm(tang, axis=1, keepdims=True)
     if not np.all(norms > 1e-9):
@@ -159,6 +165,91 @@ def sweep_axis(
     sizes = laplacian_smooth(sizes)
     sizes[0] = size0
     return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
+
+
+#: Re-centring (paper §5.4, the joint smoothing of centres): at most this many rounds,
+#: stopping once no centre moves more than RECENTRE_STOP_PX in the image.
+RECENTRE_ROUNDS = 4
+RECENTRE_STOP_PX = 0.25
+#: A round moves a centre at most this share of the section's half-width, and frames in
+#: this last share of the axis (the end cap's zone, where the run crosses the cap) stay.
+RECENTRE_MAX_SHARE = 0.25
+RECENTRE_END_SHARE = 0.2
+#: Frames where the projected axis turns more than this (degrees, over two frames each
+#: side) are not re-centred, and the shifts are smoothed over this many frames.
+RECENTRE_BEND_DEG = 12.0
+RECENTRE_SIGMA = 2.0
+
+
+def recentred(
+    pts: np.ndarray, mask: np.ndarray, k: Intrinsics, normal: np.ndarray, *, ref: np.ndarray, half=None
+) -> np.ndarray:
+    """The axis points moved, in the plane through ``pts[0]`` with ``normal``, so that
+    each frame's projected section sits in the middle of the mask's run across the
+    projected axis; then Laplacian-smoothed, and again until they settle.
+
+    A skeleton is the silhouette's medial axis, not the projected axis: where a tube
+    turns towards the camera or tapers the two part, and a section centred on the
+    skeleton is cut by the mask on one side only. The shifts are smoothed along the axis
+    before they are applied, and frames at a bend are left out: there the run across the
+    axis cuts the bend obliquely and its middle lies outside the tube's centre. The first
+    point (the fitted profile's centre) and the end zone (the end cap's) stay."""
+    from scipy.ndimage import gaussian_filter1d
+
+    pts = pts.copy()
+    n = normal / np.linalg.norm(normal)
+    m = len(pts)
+    last = int(round((1 - RECENTRE_END_SHARE) * (m - 1)))
+    for _ in range(RECENTRE_ROUNDS):
+        c2 = k.project(pts)
+        tang = np.gradient(pts, axis=0)
+        tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
+        delta = np.zeros(m)
+        across_of = np.zeros((m, 2))
+        for i in range(1, last):
+            d2 = c2[i + 1] - c2[i - 1]
+            if np.linalg.norm(d2) < 1e-9 or _image_turn_deg(c2, i) > RECENTRE_BEND_DEG:
+                continue
+            d2 /= np.linalg.norm(d2)
+            across = np.array([-d2[1], d2[0]])
+            run = mask_run(mask, c2[i], across)
+            if run is None:
+                continue
+            sec = k.project(section_points(pts[i], tang[i], ref, half))
+            proj = (sec - c2[i]) @ across
+            if proj.max() - proj.min() <= 1e-9:
+                continue
+            # The section scaled to the run's width is centred where its extent's middle
+            # is; under perspective that is not the projected centre.
+            scale = (run[1] - run[0]) / (proj.max() - proj.min())
+            d = 0.5 * (run[0] + run[1]) - scale * 0.5 * (proj.max() + proj.min())
+            limit = RECENTRE_MAX_SHARE * 0.5 * (run[1] - run[0])
+            delta[i] = float(np.clip(d, -limit, limit))
+            across_of[i] = across
+        delta = gaussian_filter1d(delta, RECENTRE_SIGMA, mode="constant")
+        delta[0] = 0.0
+        delta[last:] = 0.0
+        targets = c2 + delta[:, None] * across_of
+        rays = k.ray(targets)
+        denom = rays @ n
+        ok = (np.abs(delta) > 0) & (np.abs(denom) > 1e-9)
+        moved = pts.copy()
+        moved[ok] = rays[ok] * (float(n @ pts[0]) / denom[ok])[:, None]
+        moved[moved[:, 2] <= 0] = pts[moved[:, 2] <= 0]
+        pts = laplacian_smooth(moved)
+        if float(np.abs(delta).max()) < RECENTRE_STOP_PX:
+            break
+    return pts
+
+
+def _image_turn_deg(c2: np.ndarray, i: int, reach: int = 2) -> float:
+    """How far the projected axis turns (degrees) across frame ``i``."""
+    a = c2[i] - c2[max(i - reach, 0)]
+    b = c2[min(i + reach, len(c2) - 1)] - c2[i]
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na < 1e-9 or nb < 1e-9:
+        return 0.0
+    return math.degrees(math.acos(float(np.clip(a @ b / (na * nb), -1.0, 1.0))))
 
 
 #: Everywhere but the end, a frame's size matches its section's projected extent across

@@ -580,3 +580,52 @@ def test_a_lamp_is_modeled_as_one_coaxial_stack(tmp_path, seed):
     loose, err_loose = fit(ModelingOptions(coaxial=False))
     assert loose.relations == ()
     assert err <= 0.01 and err < 0.75 * err_loose
+
+
+@pytest.mark.parametrize("seed", [2, 10, 11])
+def test_a_handle_in_front_of_its_mug_lies_in_its_true_plane(tmp_path, seed):
+    # Seen in front of its body, a handle's ends meet the body inside the body's outline;
+    # lifted onto the plane that faces the camera they would sit inside the body. The plane
+    # is turned about the body's axis until they lie on its surface (within 15 degrees of
+    # the true plane here, where the facing plane is 39-77 degrees off), and the handle
+    # stays attached.
+    from autosweep_cad.graph.camera import world_to_camera
+
+    d = _scene(tmp_path, "mug", seed)
+    truth = load_graph(d / "parts.json")
+    graph = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx).graph
+
+    def camera_normal(g, part):
+        return np.asarray(g.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
+
+    (true_handle,) = [p for p in truth.parts if p.parent is not None]
+    (handle,) = [p for p in graph.parts if p.name.startswith("handle_")]
+    cos = abs(float(camera_normal(truth, true_handle) @ camera_normal(graph, handle)))
+    assert math.degrees(math.acos(min(1.0, cos))) <= 15.0
+    body = graph.part(handle.parent)
+    ends = world_to_camera(np.array(handle.trajectory.points)[[0, -1]], np.eye(4))
+    (b0, b1) = np.array(body.trajectory.points)[[0, -1]]
+    axis = (b1 - b0) / np.linalg.norm(b1 - b0)
+    r = body.profile.radius * max(body.scales)
+    gaps = sorted(float(np.linalg.norm((e - b0) - ((e - b0) @ axis) * axis)) / r for e in ends)
+    assert gaps[0] <= 1.1 and gaps[1] <= 1.25  # touching at one end, and near at the other
+
+
+@pytest.mark.parametrize("seed", [2, 7])
+def test_a_curved_axis_is_recentred_in_its_mask(tmp_path, seed):
+    # The lifted skeleton is the silhouette's medial axis, not the projected axis; a
+    # horn's flare pulls the two apart. Moving each frame to the middle of the mask
+    # across the axis (in the axis plane), smoothing and iterating with the sizes
+    # explains the silhouette better and the 3D shape no worse.
+    from autosweep_cad.pipeline.evaluate import chamfer_error
+
+    d = _scene(tmp_path, "horn", seed)
+    truth, pts = _truth_and_surface(d)
+    masks = read_masks(d / "masks")
+
+    def fit(options: ModelingOptions = ModelingOptions()):
+        g = model_from_masks(masks, focal_px=truth.camera.fx, options=options).graph
+        return mask_iou(model_silhouette(g), _union(masks)), chamfer_error(g, pts, np.random.default_rng(0))
+
+    (iou, err), (iou_plain, err_plain) = fit(), fit(ModelingOptions(recentre=False))
+    assert iou >= 0.9 and iou >= iou_plain + 0.015 and err <= 1.01 * err_plain
