@@ -15,16 +15,22 @@ Each profile picks one body by minimizing ``E = sum_p E_u(p, b_p) + lambda sum E
 Small problems are solved exactly by enumeration, larger ones by ICM from the best
 unary labels (an MRF solver, as in the paper). Bodies with no profile (a mug's handle)
 attach to the nearest other body; ones farther than ``D`` stay unattached (reported).
+
+A caller may force pairs (``assign``, the studio's "this profile belongs to that body"):
+a forced profile caps its body whatever it would cost, and the other profiles are
+labelled around it as above. Without ``assign`` the labelling is the paper's.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from autosweep_cad.errors import BadInputError
 from recognition.masks import Instance, MaskSet
 
 __all__ = ["ALPHA", "FAR_COST", "NEAR_FRACTION", "SIGMA", "Labelling", "label_instances"]
@@ -43,12 +49,14 @@ KIND_COST = 1.0
 @dataclass(frozen=True)
 class Labelling:
     """``profiles_of[body name]`` lists its profiles; ``parent_of[body name]`` the body a
-    profile-less body attaches to (or None); ``unassigned`` profiles that fit no body."""
+    profile-less body attaches to (or None); ``unassigned`` profiles that fit no body;
+    ``forced`` the profiles whose body the caller chose (``assign``)."""
 
     profiles_of: dict[str, list[Instance]]
     parent_of: dict[str, str | None]
     unassigned: list[Instance]
     energy: float
+    forced: frozenset[str] = field(default_factory=frozenset)
 
 
 def _distance_maps(bodies: list[Instance]) -> list[np.ndarray]:
@@ -146,14 +154,35 @@ def _parents(
     return parent_of
 
 
-def label_instances(masks: MaskSet) -> Labelling:
+def _forced(profiles: list[Instance], bodies: list[Instance], assign: Mapping[str, str]) -> dict[int, int]:
+    """``assign`` (profile name -> body name) as indices, each name checked."""
+    p_index = {p.name: i for i, p in enumerate(profiles)}
+    b_index = {b.name: j for j, b in enumerate(bodies)}
+    out = {}
+    for prof, body in assign.items():
+        if prof not in p_index:
+            raise BadInputError(f"profile {prof}", f"no such profile mask (profiles: {', '.join(p_index) or 'none'})")
+        if body not in b_index:
+            raise BadInputError(f"body {body}", f"no such body mask (bodies: {', '.join(b_index) or 'none'})")
+        out[p_index[prof]] = b_index[body]
+    return out
+
+
+def label_instances(masks: MaskSet, *, assign: Mapping[str, str] | None = None) -> Labelling:
+    """Which profile caps which body (see the module docstring). ``assign``: profile mask
+    name -> body mask name, pairs forced whatever they cost (BadInputError naming a name
+    that is not a profile, or a body, of ``masks``)."""
     bodies, profiles = masks.bodies, masks.profiles
+    forced = _forced(profiles, bodies, assign) if assign else {}
     if not bodies:  # nothing to cap (the segmenter found profiles alone)
         return Labelling({}, {}, list(profiles), 0.0)
     near = NEAR_FRACTION * masks.height
     dist = _distance_maps(bodies)
     overlap = _overlaps(profiles)
     unary = _unary(profiles, bodies, dist, overlap, near)
+    for i, j in forced.items():  # any other body costs more than every unforced choice
+        unary[i] = math.inf
+        unary[i, j] = 0.0
     best = _minimize(unary, overlap)
     profiles_of: dict[str, list[Instance]] = {b.name: [] for b in bodies}
     unassigned = []
@@ -163,4 +192,5 @@ def label_instances(masks: MaskSet) -> Labelling:
         else:
             profiles_of[bodies[b].name].append(profiles[i])
     parent_of = _parents(bodies, profiles_of, dist, near)
-    return Labelling(profiles_of, parent_of, unassigned, _energy(best, unary, overlap) if profiles else 0.0)
+    energy = _energy(best, unary, overlap) if profiles else 0.0
+    return Labelling(profiles_of, parent_of, unassigned, energy, frozenset(profiles[i].name for i in forced))

@@ -18,6 +18,7 @@ dimension is ``size_mm``.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,10 +104,12 @@ def fit_all(
         profs = labels.profiles_of[body.name]
         if not profs:
             continue
-        # Its own kind first (labelling lets the other kind cap a body only at a cost).
-        prof = max(profs, key=lambda p: (p.cls.is_cylinder == body.cls.is_cylinder, p.area))
+        # One the caller forced onto it first, then its own kind (labelling lets the other
+        # kind cap a body only at a cost).
+        prof = max(profs, key=lambda p: (p.name in labels.forced, p.cls.is_cylinder == body.cls.is_cylinder, p.area))
         if len(profs) > 1:
-            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from the largest of its kind ({prof.name})")
+            how = "the one assigned to it" if prof.name in labels.forced else "the largest of its kind"
+            warnings.append(f"{body.name}: {len(profs)} profiles; modeled from {how} ({prof.name})")
         union = unions[body.name] = body.mask | prof.mask
         try:
             fitted[body.name] = fit_body(body, prof, union, k, curved.get(body.name), options)
@@ -262,15 +265,22 @@ class FittedParts:
 
 
 def fit_parts(
-    masks: MaskSet, *, focal_px: float | None = None, classifier=None, options: ModelingOptions = ModelingOptions()
+    masks: MaskSet,
+    *,
+    focal_px: float | None = None,
+    classifier=None,
+    options: ModelingOptions = ModelingOptions(),
+    assign: Mapping[str, str] | None = None,
 ) -> FittedParts:
     """Labelling, classification, focal length and the fit of every part (see
-    :func:`model_from_masks`)."""
+    :func:`model_from_masks`). ``assign``: profile mask name -> body mask name, pairs that
+    override the labelling (:func:`~recognition.modeling.labelling.label_instances`; the
+    studio's "this profile belongs to that body"); None or empty: the labelling decides."""
     t0 = time.perf_counter()
     full_w, full_h = masks.width, masks.height
     masks, work_scale = downsample(masks, WORK_PX)
     warnings = list(masks.warnings)
-    labels = label_instances(masks)
+    labels = label_instances(masks, assign=assign)
     for p in labels.unassigned:
         warnings.append(f"{p.source}: no body within 3% of the image height; profile skipped")
     t1 = time.perf_counter()

@@ -4,8 +4,10 @@ selenium (its own driver manager never runs: the driver is /usr/bin/chromedriver
 One walk through the sample mug, as a user would: open the photo (the network finds the
 parts), see the parts listed, delete the handle, box an empty patch of floor (one sentence,
 the model stays), box the handle (it comes back), give an impossible dimension (one
-sentence), set the body's real height, undo and redo, save, read the saved STEP back with
-its named parts, and reopen the saved folder. A screenshot is taken at each step; with
+sentence), change the body's profile radius with `autosweep edit`'s ``size`` operation,
+set the body's real height (the edit stays), assign the rim's profile to the handle's mask (the model is
+fitted again and the number edit dropped) and undo that, undo and redo, save, read the
+saved STEP and parts.json back, and reopen the saved folder. A screenshot is taken at each step; with
 ``STUDIO_SCREENSHOTS=DIR`` set they are copied there too (the README's pictures come from
 ``STUDIO_SCREENSHOTS=docs/studio``).
 """
@@ -21,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from autosweep_cad.graph import Circle, load_graph
 from tests.helpers import ROOT, read_step_parts
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -48,7 +51,7 @@ def browser():
         "--headless=new",
         "--no-sandbox",  # as root (CI) chromium runs only without its sandbox
         "--disable-dev-shm-usage",
-        "--window-size=1500,1000",
+        "--window-size=1600,1200",
         "--use-angle=swiftshader",  # WebGL in software: the 3D view renders headless
         "--enable-unsafe-swiftshader",
     ):
@@ -146,8 +149,18 @@ class _Page:
     def confidence(self, part: str) -> float:
         return float(self.find(f'#parts tr[data-part="{part}"] td.conf').text)
 
+    def profile_mm(self, part: str) -> str:
+        return self.find(f'#parts tr[data-part="{part}"] td:nth-child(6)').text
+
+    def masks_of(self, part: str) -> list[str]:
+        from selenium.webdriver.common.by import By
+
+        rows = self.driver.find_elements(By.CSS_SELECTOR, "#masks tbody tr")
+        return [r.get_attribute("data-mask") for r in rows if r.find_element(By.CSS_SELECTOR, "td.part").text == part]
+
     def shot(self, name: str) -> None:
         path = self.shots / f"{name}.png"
+        self.driver.execute_script("window.scrollTo(0, 0);")  # the message, the photo and the lists
         self.driver.save_screenshot(str(path))
         if self.copy_to is not None:  # for the README: 256 colours, a third of the bytes
             from PIL import Image
@@ -223,6 +236,22 @@ def test_a_user_corrects_the_mug_and_saves_it(browser, tmp_path):
         assert page.axis_mm("handle_0") > 60.0
         page.shot("5-handle-found")
 
+        # A number edit, as `autosweep edit --op size:body_0:radius=40` makes it.
+        Select(page.find("#edit-part")).select_by_value("body_0")
+        Select(page.find("#edit-op")).select_by_value("size")
+        page.find("#edit-args").send_keys("radius=x")
+        page.find("#edit-apply").click()
+        assert page.error() == "--op size:body_0:radius=x: must be a number (got 'x')." and page.version() == v
+        page.find("#edit-args").clear()
+        page.find("#edit-args").send_keys("radius=40")
+        page.find("#edit-apply").click()
+        v = page.settled(v)
+        assert page.profile_mm("body_0") == "⌀ 80.0"
+        assert "--op size:body_0:radius=40" in page.find("#edit-list").text
+        page.shot("6-radius-set")
+        radius_set = v
+
+        # A real dimension rescales the model under the number edit, which stays.
         Select(page.find("#dim-part")).select_by_value("body_0")
         Select(page.find("#dim-measure")).select_by_value("height")
         page.find("#dim-mm").send_keys("0")
@@ -233,16 +262,30 @@ def test_a_user_corrects_the_mug_and_saves_it(browser, tmp_path):
         page.find("#dim-apply").click()
         v = page.settled(v)
         assert page.find('#parts tr[data-part="body_0"] td.size').text.endswith("× 95.0")
-        page.shot("6-height-set")
+        assert page.profile_mm("body_0") == "⌀ 80.0"
+        page.shot("7-height-set")
+
+        # The rim's profile given to the handle's mask: fitted again, the number edit dropped.
+        profile = page.find("select[data-profile]")
+        rim = profile.get_attribute("data-profile")
+        (handle_mask,) = page.masks_of("handle_0")
+        Select(profile).select_by_value(handle_mask)
+        assigned = page.settled(v)
+        assert "number edit was dropped" in page.find("#message").text
+        assert Select(page.find(f'select[data-profile="{rim}"]')).first_selected_option.text == handle_mask
+        assert page.profile_mm("body_0") != "⌀ 80.0"
+        page.shot("8-profile-assigned")
+        page.find("#undo").click()
+        assert page.settled(assigned) == v and page.profile_mm("body_0") == "⌀ 80.0"
 
         page.find("#undo").click()
-        page.settled(v)
+        assert page.settled(v) == radius_set
         page.find("#redo").click()
         assert page.settled() == v
 
         page.find("#save").click()
         page.wait.until(lambda _: page.find("#message").text.startswith("Saved to"))
-        page.shot("7-saved")
+        page.shot("9-saved")
         status = browser.execute_async_script(
             "fetch(document.querySelector('a[data-file=\"model.step\"]').href).then(r => arguments[0](r.status));"
         )
@@ -256,6 +299,7 @@ def test_a_user_corrects_the_mug_and_saves_it(browser, tmp_path):
     parts = read_step_parts(out / "model.step")
     assert set(parts) == {"body_0", "handle_0"}
     assert _height(parts["body_0"]) == pytest.approx(95.0, rel=0.01)
+    assert load_graph(out / "parts.json").part("body_0").profile == Circle(40.0)
 
     again = _Studio(str(out))
     try:
@@ -263,6 +307,7 @@ def test_a_user_corrects_the_mug_and_saves_it(browser, tmp_path):
         page.settled()
         assert page.parts() == ["body_0", "handle_0"]
         assert page.find('#parts tr[data-part="body_0"] td.size').text.endswith("× 95.0")
-        page.shot("8-reopened")
+        assert page.profile_mm("body_0") == "⌀ 80.0"  # the number edit, applied again
+        page.shot("10-reopened")
     finally:
         again.stop()

@@ -162,6 +162,16 @@ def test_the_files_are_the_current_versions(server, mug_studio):
         (b'{"op": "delete_part", "part": "wing_9"}', "part wing_9: no such part in this version."),
         (b'{"op": "set_class", "mask": "cylinder_body_0", "cls": "wheel"}', "set_class: class must be one of"),
         (b'{"op": "undo"}', "undo: nothing to undo."),
+        (
+            b'{"op": "edit", "part": "body_0", "operation": "scale", "args": "x"}',
+            "scale body_0: the factor must be a number > 0 (got 'x').",
+        ),
+        (b'{"op": "edit", "part": "body_0", "operation": "add", "args": "/etc/passwd"}', "edit: operation must be one"),
+        (b'{"op": "edit", "part": "body_0", "operation": "scale", "args": 2}', "its arguments must be text"),
+        (
+            b'{"op": "assign_profile", "profile": "cylinder_body_0", "body": "cylinder_body_1"}',
+            "mask cylinder_body_0: is a body mask: choose a profile to assign to a body.",
+        ),
     ],
 )
 def test_a_bad_request_is_one_sentence_and_the_model_stays(server, mug_studio, request_body, error):
@@ -173,6 +183,22 @@ def test_a_bad_request_is_one_sentence_and_the_model_stays(server, mug_studio, r
     state = json.loads(body)
     assert error in state["error"] and "\n" not in state["error"]
     assert state["version"] == before.number and mug_studio.current is before
+
+
+def test_an_edit_from_the_page_changes_the_parts_numbers_and_undoes(server, mug_studio):
+    while mug_studio.can_undo:
+        mug_studio.undo()
+    before = mug_studio.current
+    op = {"op": "edit", "part": "body_0", "operation": "size", "args": "radius=40"}
+    status, _, body = _ask(server, "POST", "/api/op", body=json.dumps(op).encode(), headers=_token(server))
+    state = json.loads(body)
+    assert status == 200 and state["error"] is None
+    assert state["message"] == "Applied --op size:body_0:radius=40; the model has 1 number edit now."
+    assert state["edits"] == ["--op size:body_0:radius=40"] and state["version"] == mug_studio.current.number
+    assert next(p for p in state["parts"] if p["name"] == "body_0")["profile_mm"] == "⌀ 80.0"
+    assert {o["name"] for o in state["edit_operations"]} >= {"scale", "size", "set"}
+    status, _, body = _ask(server, "POST", "/api/op", body=b'{"op": "undo"}', headers=_token(server))
+    assert status == 200 and json.loads(body)["edits"] == [] and mug_studio.current is before
 
 
 def test_the_vendored_three_js_is_what_its_record_says():

@@ -11,7 +11,27 @@ from autosweep_cad.errors import BadInputError
 from autosweep_cad.pipeline.studio.session import Session
 from recognition.masks import Box, MaskClass
 
-__all__ = ["ACTIONS", "act"]
+__all__ = ["ACTIONS", "EDIT_ARGUMENTS", "act"]
+
+#: The operations of ``autosweep edit`` the page offers on a part, with what each takes
+#: after ``NAME:PART:`` (``autosweep edit --help`` lists the same; ``add`` is not here: it
+#: takes a part's JSON, not a part). ``set`` is ``--set PART.PATH=VALUE``.
+EDIT_ARGUMENTS = {
+    "scale": "FACTOR (uniform, with the part's children)",
+    "stretch": "FACTOR (along the axis only)",
+    "length": "MM (the axis's arc length)",
+    "height": "MM (extent along Z)",
+    "size": "radius=MM | width=MM,height=MM[,angle_deg=DEG]",
+    "taper": "RATIO | S0,S1,... (end/start scale, or the scale law)",
+    "bend": "DEGREES (the axis into an arc; 0 straightens)",
+    "straighten": "",
+    "move": "DX,DY,DZ (with the part's children)",
+    "rotate": "AXIS:DEGREES[:X,Y,Z] (AXIS x, y, z or ax,ay,az)",
+    "swap": "[radius=MM | width=MM,height=MM] (circle <-> rectangle)",
+    "duplicate": "NEW_NAME[:DX,DY,DZ]",
+    "delete": "",
+    "set": "PATH=VALUE (a field of the part, e.g. profile.radius=30)",
+}
 
 
 def _text(doc: dict, key: str, op: str) -> str:
@@ -26,16 +46,25 @@ def _parts_left(session: Session) -> str:
     return f"{n} part{'s' if n != 1 else ''}"
 
 
+def _dropped(session: Session) -> str:
+    """What a correction that re-fitted the masks says of the number edits it dropped."""
+    n = len(session.current.dropped)
+    if not n:
+        return ""
+    edits = f"{n} number edit{'s were' if n != 1 else ' was'}"
+    return f" The model's {edits} dropped: a correction of the masks fits the model to them again."
+
+
 def _delete_part(session: Session, doc: dict) -> str:
     part = _text(doc, "part", "delete_part")
     session.delete_part(part)
-    return f"Deleted {part}; the model has {_parts_left(session)} now."
+    return f"Deleted {part}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
 
 def _delete_mask(session: Session, doc: dict) -> str:
     mask = _text(doc, "mask", "delete_mask")
     session.delete_mask(mask)
-    return f"Deleted mask {mask}; the model has {_parts_left(session)} now."
+    return f"Deleted mask {mask}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
 
 def _mask_class(value: Any, op: str) -> MaskClass:
@@ -49,7 +78,8 @@ def _set_class(session: Session, doc: dict) -> str:
     mask = _text(doc, "mask", "set_class")
     cls = _mask_class(doc.get("cls"), "set_class")
     session.set_class(mask, cls)
-    return f"{mask} is a {cls.value.replace('_', ' ')} mask now ({session.current.note.split()[-1]})."
+    name = session.current.note.split()[-1]
+    return f"{mask} is a {cls.value.replace('_', ' ')} mask now ({name}).{_dropped(session)}"
 
 
 def _box(session: Session, doc: dict) -> str:
@@ -63,7 +93,8 @@ def _box(session: Session, doc: dict) -> str:
     box = Box.parse(",".join(str(v) for v in value), where="box")
     cls = _mask_class(doc.get("cls", MaskClass.CYLINDER_BODY.value), "box")
     session.add_box(box, cls)
-    return f"{session.current.note[0].upper()}{session.current.note[1:]}; the model has {_parts_left(session)} now."
+    note = session.current.note
+    return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
 
 def _dimension(session: Session, doc: dict) -> str:
@@ -81,6 +112,40 @@ def _dimension(session: Session, doc: dict) -> str:
         raise BadInputError(f"{measure.value} of {part or 'the model'}", "must be a length in mm greater than 0")
     session.set_dimension(part, measure, float(mm))
     return f"Scaled the model: the {session.current.note}."
+
+
+def _assign_profile(session: Session, doc: dict) -> str:
+    profile = _text(doc, "profile", "assign_profile")
+    body = doc.get("body") or None
+    if body is not None and (not isinstance(body, str) or len(body) > 100):
+        raise BadInputError("assign_profile", "body must be a body mask's name, or empty to let the labelling choose")
+    session.assign_profile(profile, body)
+    part = next((p for p, names in session.current.result.sources.items() if profile in names), None)
+    where = f"it is {part}'s profile" if part is not None else "no part is modeled from it"
+    told = f"{profile} belongs to {body}" if body is not None else f"The labelling chooses {profile}'s body again"
+    return f"{told}; {where}, and the model has {_parts_left(session)}.{_dropped(session)}"
+
+
+def _edit(session: Session, doc: dict) -> str:
+    from autosweep_cad.pipeline.studio.corrections import spelled
+
+    part = _text(doc, "part", "edit")
+    operation = doc.get("operation")
+    if operation not in EDIT_ARGUMENTS:
+        raise BadInputError("edit", f"operation must be one of {', '.join(EDIT_ARGUMENTS)}")
+    args = doc.get("args") or ""
+    if not isinstance(args, str):
+        raise BadInputError(f"{operation} {part}", "its arguments must be text, as autosweep edit takes them")
+    args = args.strip()
+    if operation == "set":
+        if not args:
+            raise BadInputError(f"set {part}", "needs PATH=VALUE, e.g. profile.radius=30")
+        session.edit("set", f"{part}.{args}")
+    else:
+        session.edit("op", f"{operation}:{part}" + (f":{args}" if args else ""))
+    edits = session.current.work.edits
+    n = len(edits)
+    return f"Applied {spelled(edits[-1])}; the model has {n} number edit{'s' if n != 1 else ''} now."
 
 
 def _undo(session: Session, doc: dict) -> str:
@@ -110,6 +175,8 @@ ACTIONS: dict[str, Callable[[Session, dict], str]] = {
     "set_class": _set_class,
     "box": _box,
     "dimension": _dimension,
+    "assign_profile": _assign_profile,
+    "edit": _edit,
     "undo": _undo,
     "redo": _redo,
     "save": _save,

@@ -1,4 +1,5 @@
-"""The studio's corrections as operations on a photo's masks and on a model's size.
+"""The studio's corrections as operations on a photo's masks, on the profiles' bodies,
+on a model's size and on its numbers.
 
 Each takes the masks (and the segmenter's scores of them) a version was modeled from and
 returns those of the next version; nothing here fits or builds. A mask keeps its name
@@ -6,11 +7,17 @@ returns those of the next version; nothing here fits or builds. A mask keeps its
 a new or re-classed mask takes the next free number of its class. A mask the user made
 or confirmed scores 1, as given masks do in the confidence model
 (:mod:`autosweep_cad.pipeline.confidence`).
+
+A profile the user assigned to a body is a pair of mask names (:func:`assigned`), which
+the modeling stage forces (``fit_parts(..., assign=...)``); a number edit is one edit of
+``autosweep edit`` (:func:`checked_edit`), applied to the fitted graph by the edit
+library itself (:func:`edited`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from enum import Enum
 
 import numpy as np
@@ -18,14 +25,34 @@ import numpy as np
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph import PartGraph
 from recognition.masks import Instance, MaskClass, MaskSet
+from recognition.modeling import ModelingResult
 
-__all__ = ["Measure", "added", "measured", "reclassed", "without"]
+__all__ = [
+    "Edit",
+    "Measure",
+    "added",
+    "assigned",
+    "checked_edit",
+    "edited",
+    "kept_assignments",
+    "measured",
+    "reclassed",
+    "spelled",
+    "without",
+]
 
 #: A found instance adds a part only when at least this share of it is new (not already
 #: under a mask): a box around a missed handle also finds the body beside it.
 NEW_SHARE = 0.5
 
 Scores = dict[str, float] | None
+#: Profile mask -> body mask pairs forced by the user, in the order given.
+Assignments = tuple[tuple[str, str], ...]
+#: One edit as :func:`autosweep_cad.edit.edit_graph` takes it: ``("op", "NAME:PART[:ARGS]")``
+#: or ``("set", "PATH=VALUE")``, the spellings of ``autosweep edit --op`` and ``--set``.
+Edit = tuple[str, str]
+#: The longest edit text taken (a path and a value, or an operation and its arguments).
+MAX_EDIT = 200
 
 
 class Measure(str, Enum):
@@ -137,3 +164,73 @@ def measured(graph: PartGraph, part: str | None, measure: Measure) -> float:
     if measure is Measure.LARGEST:
         return float(span.max())
     return float(span[{Measure.WIDTH: 0, Measure.DEPTH: 1, Measure.HEIGHT: 2}[measure]])
+
+
+def assigned(masks: MaskSet, assign: Assignments, profile: str, body: str | None) -> Assignments:
+    """The forced pairs with ``profile`` assigned to the body mask ``body`` (None: left to
+    the labelling again). BadInputError when ``profile`` is not a profile mask, ``body``
+    not a body mask, or nothing would change."""
+    prof = _find(masks, profile)
+    if prof.cls.is_body:
+        raise BadInputError(f"mask {profile}", "is a body mask: choose a profile to assign to a body")
+    pairs = dict(assign)
+    if body is None:
+        if profile not in pairs:
+            raise BadInputError(f"profile {profile}", "is not assigned by hand: the labelling already chooses its body")
+        del pairs[profile]
+    else:
+        if not _find(masks, body).cls.is_body:
+            raise BadInputError(f"mask {body}", "is a profile mask: a profile belongs to a body mask")
+        if pairs.get(profile) == body:
+            raise BadInputError(f"profile {profile}", f"is already assigned to {body}")
+        pairs[profile] = body
+    return tuple(pairs.items())
+
+
+def kept_assignments(masks: MaskSet, assign: Assignments) -> Assignments:
+    """The forced pairs whose masks are still a profile and a body of ``masks`` (a deleted
+    or re-classed mask takes its pair with it)."""
+    profiles = {i.name for i in masks.profiles}
+    bodies = {i.name for i in masks.bodies}
+    return tuple((p, b) for p, b in assign if p in profiles and b in bodies)
+
+
+def checked_edit(kind: object, text: object) -> Edit:
+    """One edit as ``autosweep edit`` spells it, checked at the studio's boundary: ``kind``
+    ``op`` or ``set``, ``text`` one line of at most :data:`MAX_EDIT` characters. ``add``
+    is refused (it takes a part's JSON or a file's path, not a part: use the command);
+    everything else is for the edit library to judge when it is applied."""
+    if kind not in ("op", "set"):
+        raise BadInputError("edit", "is an op (NAME:PART[:ARGS]) or a set (PATH=VALUE)")
+    if not isinstance(text, str) or not text.strip():
+        raise BadInputError(f"--{kind}", "needs its text (NAME:PART[:ARGS] or PATH=VALUE)")
+    if len(text) > MAX_EDIT or not text.isprintable():
+        raise BadInputError(f"--{kind}", f"must be one line of at most {MAX_EDIT} characters")
+    if kind == "op" and text.partition(":")[0].strip().lower() == "add":
+        raise BadInputError(
+            f"--op {text:.40}", "adds a part from its JSON, which the studio does not take (use autosweep edit)"
+        )
+    return kind, text.strip()
+
+
+def spelled(edit: Edit) -> str:
+    """An edit as ``autosweep edit`` takes it on its command line: ``--op scale:body_0:1.2``."""
+    return f"--{edit[0]} {edit[1]}"
+
+
+def edited(result: ModelingResult, edits: Sequence[Edit]) -> ModelingResult:
+    """``result`` with ``edits`` applied in order by :func:`autosweep_cad.edit.edit_graph`
+    (BadInputError, or its PartGraphError, in the library's one sentence when one is
+    bad), its ``sources`` following the parts: a renamed part keeps its masks, a deleted
+    one takes its entry away, a duplicate has none."""
+    from autosweep_cad.edit import edit_graph
+
+    graph, sources = result.graph, dict(result.sources)
+    for edit in edits:
+        new = edit_graph(graph, [edit])
+        if len(new.names) == len(graph.names):  # the edits keep the parts' order
+            sources = {n: sources[o] for o, n in zip(graph.names, new.names, strict=True) if o in sources}
+        else:
+            sources = {n: v for n, v in sources.items() if n in new.names}
+        graph = new
+    return replace(result, graph=graph, sources=sources)

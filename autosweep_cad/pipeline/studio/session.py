@@ -13,8 +13,17 @@ A correction that fails (bad input, nothing found, a fit that cannot be made) ra
 good version stays current.
 
 What is re-fitted: a new real dimension rescales the fitted parts without fitting them
-again; a deleted, re-classed or added mask re-fits the photo's masks (the network is not
-run again, except inside a box).
+again, and so does a number edit (one of ``autosweep edit``'s, applied by the edit
+library to the fitted graph); a deleted, re-classed or added mask, or a profile assigned
+to another body, re-fits the photo's masks (the network is not run again, except inside
+a box).
+
+A version's graph is the graph fitted to its masks (the profiles the user assigned forced
+onto their bodies) at its size, with its number edits applied in order by the edit
+library's ``edit_graph``. A number edit describes the fitted model, not the masks, so a later
+correction of the masks (or of a profile's body) re-fits the masks and drops the number
+edits (:attr:`Version.dropped` lists them); a new dimension keeps them and rescales the
+model under them.
 """
 
 from __future__ import annotations
@@ -33,17 +42,24 @@ import numpy as np
 
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.staging import check_output_dir, staged_dir
-from recognition.masks import Box, MaskClass, MaskSet, load_photo, read_masks
-from recognition.modeling import FittedParts, ModelingResult, graph_from_fit
+from recognition.masks import Box, MaskClass, MaskSet, exif_focal_px, load_photo, read_masks
+from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
 
 __all__ = ["SCHEMA", "STUDIO_FILE", "Session", "Version", "Work"]
 
 #: The file Save writes beside the outputs of ``run``: the photo's copy, the model's
-#: name and size, whether ``mask_scores.json`` belongs to these masks.
+#: name and size, whether ``mask_scores.json`` belongs to these masks, and (optional, so
+#: that a folder saved before them reads) the profiles assigned by hand and the number
+#: edits, which reopening applies again to the masks' fit.
 STUDIO_FILE = "studio.json"
 SCHEMA = "autosweep.studio/1"
 #: Versions kept for undo; older ones are dropped with their files.
 HISTORY = 30
+#: A new dimension: at most this many rescales to settle the tessellation's drift ...
+SETTLE_STEPS = 8
+#: ... after which the measure must be within this share of the length asked for (an
+#: edit given in mm may hold it whatever the scale).
+SETTLE_SHARE = 1e-2
 #: A photo's copy in OUT is ``photo<suffix>``, the suffix of the photo opened.
 _PHOTO_NAME = re.compile(r"photo(\.[a-z0-9]{1,5})?")
 _MODEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
@@ -52,16 +68,21 @@ _MODEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 @dataclass(frozen=True)
 class Work:
     """What the user has reached: the photo's masks, the segmenter's scores of them (None:
-    all given by the user) and the model's largest dimension in mm."""
+    all given by the user), the model's largest dimension in mm as fitted, the profiles
+    assigned to a body by hand (profile mask, body mask) and the number edits (as
+    :func:`autosweep_cad.edit.edit_graph` takes them), in the order given."""
 
     masks: MaskSet
     scores: dict[str, float] | None
     size_mm: float
+    assign: tuple[tuple[str, str], ...] = ()
+    edits: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
 class Version:
-    """One built model: its number, what made it, its fit and result, and its files."""
+    """One built model: its number, what made it, its fit and result, its files, and the
+    number edits that the correction which made it dropped (it re-fitted the masks)."""
 
     number: int
     work: Work
@@ -70,6 +91,7 @@ class Version:
     folder: Path
     note: str
     seconds: float
+    dropped: tuple[tuple[str, str], ...] = ()
 
 
 class Session:
@@ -122,7 +144,7 @@ class Session:
         photo, name, work = read_saved(out)
         session = cls(photo, photo.read_bytes(), load_photo(photo), out, name)
         try:
-            session._push(_checked_against(work, session.image, out), f"reopened from {out}")
+            session._push_saved(_checked_against(work, session.image, out), f"reopened from {out}")
         except BaseException:
             session.close()
             raise
@@ -145,28 +167,77 @@ class Session:
     def can_redo(self) -> bool:
         return self._at < len(self._versions) - 1
 
-    def _push(self, work: Work, note: str, *, fit: FittedParts | None = None, focal_from: str | None = None) -> Version:
+    def _fit(self, work: Work) -> tuple[FittedParts, str | None]:
+        """The modeling stage's fit of ``work``'s masks, and where its focal came from."""
+        from autosweep_cad.pipeline.run import fit_mask_set, trajectory_classifier
+
+        if not work.assign:
+            return fit_mask_set(self.image, work.masks, self.photo, focal_px=None, fov_deg=None)
+        # As fit_mask_set with no --focal-px or --fov: the EXIF focal, else estimated.
+        focal = exif_focal_px(self.photo)
+        fit = fit_parts(work.masks, focal_px=focal, classifier=trajectory_classifier(), assign=dict(work.assign))
+        return fit, "EXIF" if focal is not None else None
+
+    def _graph(self, fit: FittedParts, work: Work, size_mm: float) -> ModelingResult:
+        """The fitted parts as a graph ``size_mm`` across, ``work``'s number edits applied."""
+        from autosweep_cad.pipeline.studio.corrections import edited
+
+        return edited(graph_from_fit(fit, size_mm=size_mm, name=self.name), work.edits)
+
+    def _push(
+        self,
+        work: Work,
+        note: str,
+        *,
+        fit: FittedParts | None = None,
+        focal_from: str | None = None,
+        dropped: tuple[tuple[str, str], ...] = (),
+    ) -> Version:
         """Model, build and write ``work`` into a new version made current (after the
         current one; the versions that an undo had left are dropped)."""
-        from autosweep_cad.pipeline.run import build_and_write, fit_mask_set
+        from autosweep_cad.pipeline.run import build_and_write
 
         t0 = time.perf_counter()
         if fit is None:
-            fit, focal_from = fit_mask_set(self.image, work.masks, self.photo, focal_px=None, fov_deg=None)
-        result = graph_from_fit(fit, size_mm=work.size_mm, name=self.name)
+            fit, focal_from = self._fit(work)
+        result = self._graph(fit, work, work.size_mm)
         if focal_from is not None:
             result = replace(result, focal_from=focal_from)
         self._count += 1
         folder = self.workdir / f"v{self._count}"
         result = build_and_write(self.image, work.masks, result, folder, scores=work.scores, seconds={})
-        version = Version(self._count, work, fit, result, folder, note, time.perf_counter() - t0)
-        for dropped in self._versions[self._at + 1 :]:
-            shutil.rmtree(dropped.folder, ignore_errors=True)
+        version = Version(self._count, work, fit, result, folder, note, time.perf_counter() - t0, dropped)
+        for gone in self._versions[self._at + 1 :]:
+            shutil.rmtree(gone.folder, ignore_errors=True)
         self._versions = self._versions[: self._at + 1] + [version]
         while len(self._versions) > HISTORY:
             shutil.rmtree(self._versions.pop(0).folder, ignore_errors=True)
         self._at = len(self._versions) - 1
         return version
+
+    def _push_saved(self, work: Work, note: str) -> Version:
+        """:meth:`_push` of what a saved folder holds; a failure names the folder."""
+        try:
+            return self._push(work, note)
+        except BadInputError as err:
+            raise BadInputError(str(self.out), f"what it holds cannot be modeled again ({err})") from err
+
+    def _refit(
+        self,
+        masks: MaskSet,
+        scores: dict[str, float] | None,
+        note: str,
+        assign: tuple[tuple[str, str], ...] | None = None,
+    ) -> Version:
+        """A new version from corrected masks (``assign``: the forced pairs, None: the
+        current ones that still name a profile and a body), fitted again; the number
+        edits are dropped (they describe the fitted model, not the masks)."""
+        from autosweep_cad.pipeline.studio.corrections import kept_assignments
+
+        work = self.current.work
+        pairs = kept_assignments(masks, work.assign if assign is None else assign)
+        new = replace(work, masks=masks, scores=scores, assign=pairs, edits=())
+        return self._push(new, note, dropped=work.edits)
 
     def undo(self) -> Version:
         if not self.can_undo:
@@ -190,7 +261,7 @@ class Session:
             raise BadInputError(f"part {part}", "no such part in this version")
         work = self.current.work
         masks, scores = without(work.masks, work.scores, sources[part])
-        return self._push(replace(work, masks=masks, scores=scores), f"deleted {part}")
+        return self._refit(masks, scores, f"deleted {part}")
 
     def delete_mask(self, mask: str) -> Version:
         """Delete one mask (a false part on the background, a wrong profile)."""
@@ -198,7 +269,7 @@ class Session:
 
         work = self.current.work
         masks, scores = without(work.masks, work.scores, [mask])
-        return self._push(replace(work, masks=masks, scores=scores), f"deleted mask {mask}")
+        return self._refit(masks, scores, f"deleted mask {mask}")
 
     def set_class(self, mask: str, cls: MaskClass) -> Version:
         """Give a mask another class (body or profile, cylinder or cuboid)."""
@@ -206,7 +277,7 @@ class Session:
 
         work = self.current.work
         masks, scores, name = reclassed(work.masks, work.scores, mask, cls)
-        return self._push(replace(work, masks=masks, scores=scores), f"{mask} is now {name}")
+        return self._refit(masks, scores, f"{mask} is now {name}")
 
     def add_box(self, box: Box, cls: MaskClass = MaskClass.CYLINDER_BODY) -> Version:
         """A missed part inside ``box``: the segmenter's box prompt finds it, or, when
@@ -231,12 +302,23 @@ class Session:
             grab = MaskSet(w, h, (_instance(cls, found),))
             masks, scores, names = added(work.masks, work.scores, grab, None, where=where)
             how = "GrabCut"
-        return self._push(replace(work, masks=masks, scores=scores), f"{how} found {', '.join(names)} in box {box}")
+        return self._refit(masks, scores, f"{how} found {', '.join(names)} in box {box}")
+
+    def assign_profile(self, profile: str, body: str | None) -> Version:
+        """Say which body mask ``profile`` belongs to (None: the labelling chooses again);
+        the masks are fitted again with that pair forced (the number edits are dropped)."""
+        from autosweep_cad.pipeline.studio.corrections import assigned
+
+        work = self.current.work
+        pairs = assigned(work.masks, work.assign, profile, body)
+        note = f"{profile} belongs to {body}" if body is not None else f"{profile}'s body left to the labelling"
+        return self._refit(work.masks, work.scores, note, assign=pairs)
 
     def set_dimension(self, part: str | None, measure: Any, mm: float) -> Version:
         """Scale the whole model so that ``part``'s (None: the model's) ``measure``
-        (:class:`~.corrections.Measure`) is ``mm``; the fit is kept, only the size changes."""
-        from autosweep_cad.pipeline.studio.corrections import Measure, measured
+        (:class:`~.corrections.Measure`) is ``mm``; the fit is kept, only the size changes
+        (the number edits are applied again at the new size)."""
+        from autosweep_cad.pipeline.studio.corrections import Measure, measured, spelled
 
         measure = Measure(measure)
         what = f"{measure.value} of {part or 'the model'}"
@@ -244,23 +326,43 @@ class Session:
             raise BadInputError(what, f"must be a length in mm greater than 0 (got {mm})")
         now = self.current
         size = now.work.size_mm
-        for _ in range(3):  # the tessellation of a scaled model differs a little: settle it
-            graph = graph_from_fit(now.fit, size_mm=size, name=self.name).graph
-            got = measured(graph, part, measure)
+        for _ in range(SETTLE_STEPS):  # the tessellation of a scaled model differs a little: settle it
+            got = measured(self._graph(now.fit, now.work, size).graph, part, measure)
             if not got > 0:
                 raise BadInputError(what, "is zero in this model, so no scale can make it a length")
             if abs(got - mm) <= 1e-4 * mm:
                 break
             size *= mm / got
+        else:
+            if abs(got - mm) > SETTLE_SHARE * mm:  # an edit in mm holds it (height:body_0:120)
+                edits = ", ".join(spelled(e) for e in now.work.edits) or "none"
+                raise BadInputError(
+                    what,
+                    f"scaling the model does not make it {mm:g} mm (it reaches {got:.4g} mm): "
+                    f"a number edit holds it ({edits}); undo that edit, or edit the part instead",
+                )
         if not 0 < size < 1e5:
             raise BadInputError(what, f"{mm:g} mm would make the model {size:.3g} mm across")
         work = replace(now.work, size_mm=size)
         return self._push(work, f"{what} set to {mm:g} mm", fit=now.fit, focal_from=now.result.focal_from)
 
+    def edit(self, kind: str, text: str) -> Version:
+        """One number edit as ``autosweep edit`` spells it: ``kind`` ``op`` and ``text``
+        ``NAME:PART[:ARGS]`` (``--op``), or ``set`` and ``PATH=VALUE`` (``--set``),
+        applied by the edit library after the version's earlier edits; the fit is kept.
+        A bad edit raises the library's BadInputError (or PartGraphError) and leaves the
+        session as it was."""
+        from autosweep_cad.pipeline.studio.corrections import checked_edit, spelled
+
+        edit = checked_edit(kind, text)
+        now = self.current
+        work = replace(now.work, edits=(*now.work.edits, edit))
+        return self._push(work, f"applied {spelled(edit)}", fit=now.fit, focal_from=now.result.focal_from)
+
     def revert(self) -> Version:
         """A new version from what OUT holds (the last Save), undoable like any other."""
         _, _, work = read_saved(self.out)
-        return self._push(_checked_against(work, self.image, self.out), f"reverted to {self.out}")
+        return self._push_saved(_checked_against(work, self.image, self.out), f"reverted to {self.out}")
 
     # ------------------------------------------------------------------ saving
     def save(self) -> Path:
@@ -275,6 +377,8 @@ class Session:
             "name": self.name,
             "size_mm": now.work.size_mm,
             "mask_scores": now.work.scores is not None,
+            "assign": dict(now.work.assign),
+            "edits": [list(e) for e in now.work.edits],
         }
         with staged_dir(self.out, whole=("masks",)) as stage:
             for src in sorted(now.folder.rglob("*")):
@@ -317,7 +421,31 @@ def read_saved(out: Path) -> tuple[Path, str, Work]:
         raise BadInputError(where, "has no masks/ folder")
     masks = read_masks(out / "masks", shape=image.shape[:2])
     scores = _saved_scores(out, masks) if doc["mask_scores"] else None
-    return photo, doc["name"], Work(masks, scores, float(doc["size_mm"]))
+    assign, edits = _saved_corrections(out, doc, masks)
+    return photo, doc["name"], Work(masks, scores, float(doc["size_mm"]), assign, edits)
+
+
+def _saved_corrections(
+    out: Path, doc: dict, masks: MaskSet
+) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
+    """The assigned profiles and the number edits of a :data:`STUDIO_FILE`, checked."""
+    from autosweep_cad.pipeline.studio.corrections import checked_edit, kept_assignments
+
+    where = str(out)
+    assign = doc.get("assign", {})
+    if not isinstance(assign, dict) or not all(isinstance(v, str) for v in assign.values()):
+        raise BadInputError(where, f"{STUDIO_FILE}'s assign is not a map of profile masks to body masks")
+    pairs = tuple(assign.items())
+    if kept_assignments(masks, pairs) != pairs:
+        raise BadInputError(where, f"{STUDIO_FILE} assigns a profile or a body that masks/ does not hold")
+    edits = doc.get("edits", [])
+    if not isinstance(edits, list) or not all(isinstance(e, list) and len(e) == 2 for e in edits):
+        raise BadInputError(where, f"{STUDIO_FILE}'s edits are not a list of [op or set, text] pairs")
+    try:
+        checked = tuple(checked_edit(kind, text) for kind, text in edits)
+    except BadInputError as err:
+        raise BadInputError(where, f"{STUDIO_FILE} holds an edit the studio does not take ({err})") from err
+    return pairs, checked
 
 
 def _studio_doc(out: Path) -> dict:

@@ -83,8 +83,14 @@ def _part_size(part: Part) -> dict[str, Any]:
     }
 
 
-def _mask_rows(masks: MaskSet, scores: dict[str, float] | None, part_of: dict[str, str]) -> list[dict[str, Any]]:
+def _mask_rows(
+    masks: MaskSet, scores: dict[str, float] | None, sources: dict[str, tuple[str, ...]], assign: dict[str, str]
+) -> list[dict[str, Any]]:
+    """One row per mask; a profile's row says the body mask it caps in this version (None:
+    no part is modeled from it) and the one it was assigned to by hand, if any."""
     colours = mask_colours(masks)
+    part_of = {m: p for p, names in sources.items() for m in names}
+    body_of = {names[1]: names[0] for names in sources.values() if len(names) > 1}
     rows = []
     for inst in masks.instances:
         ys, xs = np.nonzero(inst.mask)
@@ -98,6 +104,8 @@ def _mask_rows(masks: MaskSet, scores: dict[str, float] | None, part_of: dict[st
                 "centre": [float(xs.mean()), float(ys.mean())] if len(xs) else None,
                 "colour": colours[inst.name],
                 "part": part_of.get(inst.name),
+                "body": None if inst.cls.is_body else body_of.get(inst.name),
+                "assigned": assign.get(inst.name),
             }
         )
     return rows
@@ -105,11 +113,14 @@ def _mask_rows(masks: MaskSet, scores: dict[str, float] | None, part_of: dict[st
 
 def describe(session: Session, version: Version) -> dict[str, Any]:
     """The page's view of ``version`` (JSON-ready): parts, masks, the model's confidence,
-    the warnings of its run, what made it, and where it would be saved."""
+    the warnings of its run, what made it, its number edits, the edit operations the
+    page offers, and where it would be saved."""
+    from autosweep_cad.pipeline.studio.actions import EDIT_ARGUMENTS
+    from autosweep_cad.pipeline.studio.corrections import spelled
+
     result = version.result
     graph = result.graph
     colours = mask_colours(version.work.masks)
-    part_of = {m: p for p, names in result.sources.items() for m in names}
     parts = [
         {
             "name": p.name,
@@ -133,7 +144,9 @@ def describe(session: Session, version: Version) -> dict[str, Any]:
         "focal_from": result.focal_from,
         "photo": {"width": version.work.masks.width, "height": version.work.masks.height},
         "parts": parts,
-        "masks": _mask_rows(version.work.masks, version.work.scores, part_of),
+        "masks": _mask_rows(version.work.masks, version.work.scores, result.sources, dict(version.work.assign)),
+        "edits": [spelled(e) for e in version.work.edits],
+        "edit_operations": [{"name": k, "args": v} for k, v in EDIT_ARGUMENTS.items()],
         "warnings": list(result.warnings),
         "out": str(session.out),
     }

@@ -71,6 +71,7 @@ function show(s, message, error) {
   fillParts(s);
   fillMasks(s);
   fillDimensionParts(s);
+  fillEdit(s);
   fillWarnings(s);
   updateButtons(s);
   $('footer').textContent =
@@ -88,7 +89,7 @@ function updateButtons(s) {
   $('redo').disabled = !s.can_redo;
   $('save').disabled = false;
   $('revert').disabled = !s.has_saved;
-  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #dim-apply')) {
+  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #dim-apply, #edit-apply')) {
     b.disabled = false;
   }
   for (const a of document.querySelectorAll('.downloads a')) {
@@ -162,9 +163,29 @@ function fillMasks(s) {
     td.appendChild(sel);
     cell(row, m.score == null ? 'given' : m.score.toFixed(2), 'num');
     cell(row, String(m.area), 'num');
-    cell(row, m.part || '—');
+    // A profile's part is its body's: its cell says which body mask that is, and changes it.
+    if (m.cls.endsWith('_profile')) {
+      bodyChoice(cell(row, '', 'part'), m, s);
+    } else {
+      cell(row, m.part || '—', 'part');
+    }
     button(row, 'Delete', () => send({ op: 'delete_mask', mask: m.name }), { deleteMask: m.name });
   }
+}
+
+// A profile's body: the labelling's choice, or one the user assigned (sent as assign_profile).
+function bodyChoice(td, m, s) {
+  const sel = document.createElement('select');
+  sel.setAttribute('aria-label', `body of ${m.name}`);
+  sel.dataset.profile = m.name;
+  const auto = m.assigned ? 'auto (labelling)' : `${m.body || 'none'} (auto)`;
+  sel.title = 'The body this profile belongs to: auto lets the labelling choose';
+  sel.add(new Option(auto, '', !m.assigned, !m.assigned));
+  for (const b of s.masks.filter((x) => x.cls.endsWith('_body'))) {
+    sel.add(new Option(b.name, b.name, m.assigned === b.name, m.assigned === b.name));
+  }
+  sel.addEventListener('change', () => send({ op: 'assign_profile', profile: m.name, body: sel.value }));
+  td.appendChild(sel);
 }
 
 function fillDimensionParts(s) {
@@ -173,6 +194,31 @@ function fillDimensionParts(s) {
   sel.replaceChildren(new Option('the whole model', ''));
   for (const p of s.parts) sel.add(new Option(p.name, p.name));
   if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+}
+
+function fillEdit(s) {
+  const part = $('edit-part');
+  const keep = part.value;
+  part.replaceChildren(...s.parts.map((p) => new Option(p.name, p.name)));
+  if ([...part.options].some((o) => o.value === keep)) part.value = keep;
+  const op = $('edit-op');
+  if (!op.options.length) {
+    for (const o of s.edit_operations) op.add(new Option(o.name, o.name));
+    op.addEventListener('change', () => showUsage(state));
+  }
+  showUsage(s);
+  $('edit-list').textContent = s.edits.length
+    ? `Number edits in this version: ${s.edits.join('  ')} (a correction of the masks drops them).`
+    : 'No number edits in this version.';
+}
+
+function showUsage(s) {
+  const o = s.edit_operations.find((x) => x.name === $('edit-op').value);
+  if (!o) return;
+  const spelling = o.name === 'set' ? '--set PART.' : `--op ${o.name}:PART`;
+  $('edit-usage').textContent = `${spelling}${o.args ? (o.name === 'set' ? '' : ':') + o.args : ''}`;
+  $('edit-args').placeholder = o.args.split(' (')[0];
+  $('edit-args').disabled = o.args === '';
 }
 
 function fillWarnings(s) {
@@ -351,6 +397,11 @@ $('dimension').addEventListener('submit', (e) => {
   const text = $('dim-mm').value.trim();
   const mm = text === '' ? null : Number(text);
   send({ op: 'dimension', part: $('dim-part').value, measure: $('dim-measure').value, mm: Number.isFinite(mm) ? mm : null });
+});
+
+$('edit').addEventListener('submit', (e) => {
+  e.preventDefault();
+  send({ op: 'edit', part: $('edit-part').value, operation: $('edit-op').value, args: $('edit-args').value });
 });
 
 refresh().then(() => setBusy(false), (err) => show(state, null, `The studio did not answer (${err.message}).`));
