@@ -197,9 +197,14 @@ def write_glb(
     if textures is not None:
         from PIL import Image
 
-        # One material for every part, so the GLB holds the photo once.
+        # One material for every part, so the GLB holds the photo once. trimesh embeds an
+        # image marked JPEG as JPEG and any other as PNG: the texture is a photo, which
+        # JPEG suits, and it encodes about ten times faster (PNG took most of the GLB's
+        # time in a warm run).
+        image = Image.fromarray(textures[0].image)
+        image.format = "JPEG"
         photo = trimesh.visual.material.PBRMaterial(
-            name="photo", baseColorTexture=Image.fromarray(textures[0].image), metallicFactor=0.0, roughnessFactor=0.8
+            name="photo", baseColorTexture=image, metallicFactor=0.0, roughnessFactor=0.8
         )
     for k, ((name, mesh), color) in enumerate(zip(meshes, colors)):
         if textures is not None:

@@ -188,18 +188,7 @@ def to_graph(
     ``coaxial`` lists sets of bodies (mask names) on one axis: each becomes a coaxial
     relation anchored at its lowest part (the base a stack stands on), less any member
     that is no longer straight."""
-    first = next((f.profile for f in fitted if f.profile is not None), None)
-    # Up: the first profile's outward normal; with none (side views only), the image's up.
-    up = first.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
-    up /= np.linalg.norm(up)
-    # A stack's shared axis is the better up (and keeps it exactly vertical, so moving a
-    # part up the stack keeps it on the axis): the longest set's, turned to agree.
-    fits = {f.body.name: f for f in fitted}
-    stack = max((c for c in coaxial if all(b in fits for b in c)), key=len, default=None)
-    if stack is not None:
-        c = fits[stack[0]].swept.centres
-        axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
-        up = axis if axis @ up >= 0 else -axis
+    up = _up(fitted, coaxial)
     x = np.array([1.0, 0, 0]) - up[0] * up
     if np.linalg.norm(x) < 1e-6:
         x = np.array([0, 1.0, 0]) - up[1] * up
@@ -256,6 +245,31 @@ def to_graph(
     m[:3, :3] = basis.T
     m[:3, 3] = -basis.T @ origin_cam
     cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(_row4(row) for row in m))
+    return _validated_dropping(parts, cam, name, warnings, _coaxial_relations(coaxial, names_of, parts))
+
+
+def _up(fitted: list[Fitted], coaxial: tuple[tuple[str, ...], ...]) -> np.ndarray:
+    """The world's up in the camera frame: the first profile's outward normal (with none,
+    side views only, the image's up); where parts were stacked, the stack's shared axis,
+    turned to agree: it keeps the stack exactly vertical, so that moving a part up it
+    keeps the part on the axis (the longest stack's)."""
+    first = next((f.profile for f in fitted if f.profile is not None), None)
+    up = first.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
+    up /= np.linalg.norm(up)
+    fits = {f.body.name: f for f in fitted}
+    stack = max((c for c in coaxial if all(b in fits for b in c)), key=len, default=None)
+    if stack is not None:
+        c = fits[stack[0]].swept.centres
+        axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
+        up = axis if axis @ up >= 0 else -axis
+    return up
+
+
+def _coaxial_relations(
+    coaxial: tuple[tuple[str, ...], ...], names_of: dict[str, str], parts: list[Part]
+) -> tuple[Relation, ...]:
+    """Each set of bodies on one axis as a coaxial relation of their parts, anchored at
+    the lowest (the base a stack stands on), less any member no longer straight."""
     by_name = {p.name: p for p in parts}
     relations = []
     for bodies in coaxial:
@@ -264,7 +278,7 @@ def to_graph(
         if len(members) >= 2:
             members.sort(key=lambda p: min(pt[2] for pt in p.trajectory.points))
             relations.append(Relation(RelationKind.COAXIAL, tuple(p.name for p in members)))
-    return _validated_dropping(parts, cam, name, warnings, tuple(relations))
+    return tuple(relations)
 
 
 #: Ever smoother, sparser trajectories tried when a fitted curve bends tighter than its

@@ -64,28 +64,55 @@ def mask_run(
     mask: np.ndarray, origin: np.ndarray, direction: np.ndarray, step: float = 0.5
 ) -> tuple[float, float] | None:
     """Extent (neg, pos) of the mask run along ``direction`` through ``origin`` (pixels)."""
+    lo, hi = mask_runs(mask, np.atleast_2d(origin), np.atleast_2d(direction), step)
+    return None if np.isnan(lo[0]) else (float(lo[0]), float(hi[0]))
+
+
+def mask_runs(
+    mask: np.ndarray, origins: np.ndarray, directions: np.ndarray, step: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mask_run` for many lines at once: (m,) ``neg`` and ``pos`` extents, NaN
+    where a line's origin is off the mask (the sweep's frames, in one pass)."""
     h, w = mask.shape
     span = float(np.hypot(h, w))
     s = np.arange(-span, span, step)
-    pts = origin + np.outer(s, direction)
-    xi, yi = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    n = len(s)
+    pts = origins[:, None, :] + s[None, :, None] * directions[:, None, :]
+    xi, yi = np.floor(pts[..., 0]).astype(int), np.floor(pts[..., 1]).astype(int)
     ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    inside = np.zeros(len(s), dtype=bool)
+    inside = np.zeros(ok.shape, dtype=bool)
     inside[ok] = mask[yi[ok], xi[ok]]
-    mid = len(s) // 2
-    # Start from the sample nearest the origin that is inside.
-    idx = np.flatnonzero(inside)
-    if idx.size == 0:
-        return None
-    c = idx[np.argmin(np.abs(idx - mid))]
-    if abs(c - mid) * step > 3:
-        return None
+    mid = n // 2
+    idx = np.arange(n)
+    # Start from the sample nearest the origin that is inside (the lower index on a tie,
+    # as argmin takes the first).
+    dist = np.where(inside, np.abs(idx - mid), n + 1)
+    c = np.argmin(dist, axis=1)
+    found = inside[np.arange(len(c)), c] & (np.abs(c - mid) * step <= 3)
     # The run through c: from after the last outside sample before it to before the
     # first one after it.
-    before, after = np.flatnonzero(~inside[:c]), np.flatnonzero(~inside[c:])
-    lo = int(before[-1]) + 1 if before.size else 0
-    hi = c + int(after[0]) - 1 if after.size else len(s) - 1
-    return float(s[lo] - step / 2), float(s[hi] + step / 2)
+    outside = ~inside
+    lo = np.where(outside & (idx[None, :] < c[:, None]), idx[None, :], -1).max(axis=1) + 1
+    hi = np.where(outside & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
+    neg = np.where(found, s[lo] - step / 2, np.nan)
+    pos = np.where(found, s[np.clip(hi, 0, n - 1)] + step / 2, np.nan)
+    return neg, pos
+
+
+def section_outlines(
+    centres: np.ndarray, tangents: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32
+) -> np.ndarray:
+    """(m, k, 3) :func:`section_points` of every frame at once."""
+    u = ref[None, :] - (tangents @ ref)[:, None] * tangents
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(tangents, u)
+    if half is None:
+        t = np.linspace(0, 2 * math.pi, n, endpoint=False)
+        a, b = np.cos(t), np.sin(t)
+    else:
+        hu, hv = half
+        a, b = np.array([-hu, hu, hu, -hu]), np.array([-hv, -hv, hv, hv])
+    return centres[:, None, :] + a[None, :, None] * u[:, None, :] + b[None, :, None] * v[:, None, :]
 
 
 def sweep_axis(
@@ -125,27 +152,28 @@ def sweep_axis(
     sizes = np.full(frames, np.nan)
     sizes[0] = size0
     c2 = k.project(pts)
-    for i in range(1, frames):
-        d2 = c2[min(i + 1, frames - 1)] - c2[max(i - 1, 0)]
-        if np.linalg.norm(d2) < 1e-9:
-            continue
-        d2 /= np.linalg.norm(d2)
-        across = np.array([-d2[1], d2[0]])
-        run = mask_run(mask, c2[i], across)
-        if run is None:
-            continue
-        unit = section_points(pts[i], tang[i], ref, half)
-        sec = k.project(unit)
-        proj = (sec - c2[i]) @ across
-        extent = proj.max() - proj.min()
-        if extent <= 1e-9:
-            continue
-        # Projected extent is nearly linear in the section size: two fixed-point steps.
-        size = (run[1] - run[0]) / extent
-        sec2 = k.project(pts[i] + size * (unit - pts[i]))
-        proj2 = (sec2 - c2[i]) @ across
-        size *= (run[1] - run[0]) / max(proj2.max() - proj2.min(), 1e-9)
-        sizes[i] = size
+    # Every frame at once (one pass over the mask, one projection of all sections).
+    d2 = c2[np.minimum(np.arange(frames) + 1, frames - 1)] - c2[np.maximum(np.arange(frames) - 1, 0)]
+    d2n = np.linalg.norm(d2, axis=1)
+    d2 = d2 / np.maximum(d2n, 1e-300)[:, None]
+    across = np.column_stack([-d2[:, 1], d2[:, 0]])
+    neg, pos = mask_runs(mask, c2, across)
+    width = pos - neg
+    unit = section_outlines(pts, tang, ref, half)
+    m, q, _ = unit.shape
+
+    def extents(points: np.ndarray) -> np.ndarray:
+        proj = np.einsum("mqd,md->mq", k.project(points.reshape(-1, 3)).reshape(m, q, 2) - c2[:, None, :], across)
+        return proj.max(axis=1) - proj.min(axis=1)
+
+    extent = extents(unit)
+    good = (d2n >= 1e-9) & np.isfinite(width) & (extent > 1e-9)
+    good[0] = False
+    # Projected extent is nearly linear in the section size: two fixed-point steps.
+    size = np.where(good, width / np.where(good, extent, 1.0), np.nan)
+    scaled = pts[:, None, :] + np.nan_to_num(size)[:, None, None] * (unit - pts[:, None, :])
+    size = size * width / np.maximum(extents(scaled), 1e-9)
+    sizes[good] = size[good]
     valid = np.isfinite(sizes)
     if valid.sum() < 2:
         sizes[:] = size0
@@ -204,28 +232,26 @@ def recentred(
         c2 = k.project(pts)
         tang = np.gradient(pts, axis=0)
         tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
+        frames = np.array([i for i in range(1, last) if _image_turn_deg(c2, i) <= RECENTRE_BEND_DEG], dtype=int)
         delta = np.zeros(m)
         across_of = np.zeros((m, 2))
-        for i in range(1, last):
-            d2 = c2[i + 1] - c2[i - 1]
-            if np.linalg.norm(d2) < 1e-9 or _image_turn_deg(c2, i) > RECENTRE_BEND_DEG:
-                continue
-            d2 /= np.linalg.norm(d2)
-            across = np.array([-d2[1], d2[0]])
-            run = mask_run(mask, c2[i], across)
-            if run is None:
-                continue
-            sec = k.project(section_points(pts[i], tang[i], ref, half))
-            proj = (sec - c2[i]) @ across
-            if proj.max() - proj.min() <= 1e-9:
-                continue
+        if len(frames):
+            d2 = c2[frames + 1] - c2[frames - 1]
+            d2n = np.linalg.norm(d2, axis=1)
+            d2 = d2 / np.maximum(d2n, 1e-300)[:, None]
+            across = np.column_stack([-d2[:, 1], d2[:, 0]])
+            neg, pos = mask_runs(mask, c2[frames], across)
+            sec = k.project(section_outlines(pts[frames], tang[frames], ref, half).reshape(-1, 3))
+            proj = np.einsum("mqd,md->mq", sec.reshape(len(frames), -1, 2) - c2[frames, None, :], across)
+            lo, hi = proj.min(axis=1), proj.max(axis=1)
+            good = (d2n >= 1e-9) & np.isfinite(neg) & (hi - lo > 1e-9)
             # The section scaled to the run's width is centred where its extent's middle
             # is; under perspective that is not the projected centre.
-            scale = (run[1] - run[0]) / (proj.max() - proj.min())
-            d = 0.5 * (run[0] + run[1]) - scale * 0.5 * (proj.max() + proj.min())
-            limit = RECENTRE_MAX_SHARE * 0.5 * (run[1] - run[0])
-            delta[i] = float(np.clip(d, -limit, limit))
-            across_of[i] = across
+            scale = (pos - neg) / np.where(good, hi - lo, 1.0)
+            d = 0.5 * (neg + pos) - scale * 0.5 * (lo + hi)
+            limit = RECENTRE_MAX_SHARE * 0.5 * (pos - neg)
+            delta[frames[good]] = np.clip(d, -limit, limit)[good]
+            across_of[frames[good]] = across[good]
         delta = gaussian_filter1d(delta, RECENTRE_SIGMA, mode="constant")
         delta[0] = 0.0
         delta[last:] = 0.0
