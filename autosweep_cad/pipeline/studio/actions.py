@@ -97,6 +97,41 @@ def _box(session: Session, doc: dict) -> str:
     return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
 
+def _stroke_points(doc: dict, key: str, count: int | None) -> list[list[float]]:
+    """``doc[key]``: ``count`` (None: 2 to 1000) [x, y] pixel pairs, or BadInputError naming it."""
+    value = doc.get(key)
+    n = f"{count} [x, y] points" if count is not None else "2 to 1000 [x, y] points"
+    bad = BadInputError(f"{key} stroke", f"must be {n} in photo pixels")
+    if not isinstance(value, list) or not (len(value) == count if count is not None else 2 <= len(value) <= 1000):
+        raise bad
+    points = []
+    for p in value:
+        if not (isinstance(p, list) and len(p) == 2):
+            raise bad
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
+            raise bad
+        points.append([float(p[0]), float(p[1])])
+    return points
+
+
+def _strokes(session: Session, doc: dict) -> str:
+    from recognition.modeling.strokes import BoxStrokes, CylinderStrokes
+
+    kind = doc.get("kind", "cylinder")
+    axis = _stroke_points(doc, "axis", None)
+    if kind == "cylinder":
+        strokes: CylinderStrokes | BoxStrokes = CylinderStrokes(
+            _stroke_points(doc, "across", 2), _stroke_points(doc, "width", 1)[0], axis
+        )
+    elif kind == "cuboid":
+        strokes = BoxStrokes(_stroke_points(doc, "corners", 3), axis)
+    else:
+        raise BadInputError("strokes", "kind must be cylinder or cuboid")
+    session.add_strokes(strokes)
+    note = session.current.note
+    return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
+
+
 def _dimension(session: Session, doc: dict) -> str:
     from autosweep_cad.pipeline.studio.corrections import Measure
 
@@ -174,6 +209,7 @@ ACTIONS: dict[str, Callable[[Session, dict], str]] = {
     "delete_mask": _delete_mask,
     "set_class": _set_class,
     "box": _box,
+    "strokes": _strokes,
     "dimension": _dimension,
     "assign_profile": _assign_profile,
     "edit": _edit,

@@ -38,6 +38,7 @@ __all__ = [
     "measured",
     "reclassed",
     "spelled",
+    "stroked",
     "without",
 ]
 
@@ -127,6 +128,31 @@ def added(
             names.append(_append(instances, new_scores, inst.cls, on_new, found_scores, inst.name))
     if not names:
         raise BadInputError(where, "what was found inside the box is already a part (no new part there)")
+    return MaskSet(masks.width, masks.height, tuple(instances), masks.warnings), new_scores, names
+
+
+def stroked(
+    masks: MaskSet, scores: Scores, body: np.ndarray, profile: np.ndarray, cylinder: bool
+) -> tuple[MaskSet, Scores, list[str]]:
+    """The masks with a part given by 3-Sweep strokes added (its body and profile masks,
+    (H, W) bool, from :func:`recognition.modeling.strokes.masks_from_strokes`), confirmed
+    by the user. As a boxed part, it keeps only the pixels no body claims yet, and must be
+    at least :data:`NEW_SHARE` new (BadInputError otherwise: the strokes outline a part
+    already there)."""
+    taken = masks.union(masks.bodies)
+    fresh = body & ~taken
+    if fresh.sum() < NEW_SHARE * max(int(body.sum()), 1):
+        raise BadInputError("strokes", "outline a part that is already modeled: delete it first to stroke it again")
+    on_new = profile & fresh
+    if on_new.sum() < NEW_SHARE * max(int(profile.sum()), 1):
+        raise BadInputError("strokes", "the stroked end lies on a part that is already modeled")
+    kind = "cylinder" if cylinder else "cuboid"
+    instances = list(masks.instances)
+    new_scores = None if scores is None else dict(scores)
+    names = [
+        _append(instances, new_scores, MaskClass(f"{kind}_body"), fresh, None, ""),
+        _append(instances, new_scores, MaskClass(f"{kind}_profile"), on_new, None, ""),
+    ]
     return MaskSet(masks.width, masks.height, tuple(instances), masks.warnings), new_scores, names
 
 

@@ -36,7 +36,7 @@ import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from autosweep_cad.errors import BadInputError
 from autosweep_cad.staging import check_output_dir, staged_dir
 from recognition.masks import Box, MaskClass, MaskSet, exif_focal_px, load_photo, read_masks
 from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
+
+if TYPE_CHECKING:
+    from recognition.modeling.strokes import BoxStrokes, CylinderStrokes
 
 __all__ = ["SCHEMA", "STUDIO_FILE", "Session", "Version", "Work"]
 
@@ -303,6 +306,20 @@ class Session:
             masks, scores, names = added(work.masks, work.scores, grab, None, where=where)
             how = "GrabCut"
         return self._refit(masks, scores, f"{how} found {', '.join(names)} in box {box}")
+
+    def add_strokes(self, strokes: CylinderStrokes | BoxStrokes) -> Version:
+        """A missed part given by its 3-Sweep strokes (photo pixels): its profile and body
+        masks (:func:`recognition.modeling.strokes.masks_from_strokes`, snapped to the
+        photo's edges) are added, and the masks fitted again as for a boxed part. Bad
+        strokes, or strokes on a part already modeled, raise BadInputError and leave the
+        session as it was."""
+        from autosweep_cad.pipeline.studio.corrections import stroked
+        from recognition.modeling.strokes import masks_from_strokes
+
+        got = masks_from_strokes(self.image, strokes)
+        work = self.current.work
+        masks, scores, names = stroked(work.masks, work.scores, got.body, got.profile, got.cylinder)
+        return self._refit(masks, scores, f"the strokes gave {', '.join(names)}")
 
     def assign_profile(self, profile: str, body: str | None) -> Version:
         """Say which body mask ``profile`` belongs to (None: the labelling chooses again);

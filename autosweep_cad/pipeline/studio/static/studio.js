@@ -16,6 +16,11 @@ let state = null;
 let shownVersion = null;
 let boxing = false;
 let drag = null; // {x0, y0, x1, y1} in photo pixels while a box is drawn
+// The 3-Sweep strokes while they are given: {kind, points: [[x, y], ...], axis: [[x, y], ...] | null}.
+// A cylinder's points are the two ends of its end's widest diameter and one point on
+// its rim off it; a cuboid's, three consecutive corners of its end face. The axis is
+// dragged from the end's centre along the part to its far end.
+let sweep = null;
 
 // ------------------------------------------------------------------ talking to the server
 async function send(body) {
@@ -89,7 +94,7 @@ function updateButtons(s) {
   $('redo').disabled = !s.can_redo;
   $('save').disabled = false;
   $('revert').disabled = !s.has_saved;
-  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #dim-apply, #edit-apply')) {
+  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #sweep-tool, #dim-apply, #edit-apply')) {
     b.disabled = false;
   }
   for (const a of document.querySelectorAll('.downloads a')) {
@@ -261,6 +266,79 @@ function drawPhoto() {
     g.strokeRect(drag.x0, drag.y0, drag.x1 - drag.x0, drag.y1 - drag.y0);
     g.setLineDash([]);
   }
+  if (sweep) drawStrokes(g);
+}
+
+function drawStrokes(g) {
+  const w = Math.max(2, photoCanvas.width / 256);
+  g.lineWidth = w;
+  g.strokeStyle = '#ffd400';
+  g.fillStyle = '#ffd400';
+  const pts = sweep.points;
+  if (sweep.kind === 'cylinder' && pts.length >= 2) {
+    g.beginPath();
+    g.moveTo(...pts[0]);
+    g.lineTo(...pts[1]);
+    g.stroke();
+  }
+  if (sweep.kind === 'cuboid' && pts.length >= 2) {
+    g.beginPath();
+    g.moveTo(...pts[0]);
+    for (const p of pts.slice(1)) g.lineTo(...p);
+    g.stroke();
+  }
+  for (const [x, y] of pts) {
+    g.beginPath();
+    g.arc(x, y, 2 * w, 0, 2 * Math.PI);
+    g.fill();
+  }
+  if (sweep.axis && sweep.axis.length >= 2) {
+    g.strokeStyle = '#ff3b30';
+    g.beginPath();
+    g.moveTo(...sweep.axis[0]);
+    for (const p of sweep.axis.slice(1)) g.lineTo(...p);
+    g.stroke();
+  }
+}
+
+// What each step of the strokes asks for, by kind and by the points given so far.
+const SWEEP_STEPS = {
+  cylinder: [
+    'Click one end of the part\'s end as seen (an end of its widest diameter).',
+    'Click the other end of that diameter.',
+    'Click a point on the end\'s rim off that diameter (it gives the end\'s width as seen).',
+  ],
+  cuboid: [
+    'Click a corner of the part\'s visible end face.',
+    'Click the next corner of that face.',
+    'Click the corner after it.',
+  ],
+};
+const SWEEP_AXIS = 'Drag from the end\'s centre along the part to the centre of its far end.';
+
+function sweepMessage() {
+  $('message').textContent = sweep.points.length < 3 ? SWEEP_STEPS[sweep.kind][sweep.points.length] : SWEEP_AXIS;
+  $('message').className = '';
+}
+
+function stopSweep() {
+  sweep = null;
+  $('sweep-tool').setAttribute('aria-pressed', 'false');
+  photoCanvas.classList.remove('sweeping');
+  drawPhoto();
+}
+
+function sendSweep() {
+  const round = (p) => [Math.round(p[0] * 10) / 10, Math.round(p[1] * 10) / 10];
+  const body = { op: 'strokes', kind: sweep.kind, axis: sweep.axis.map(round) };
+  if (sweep.kind === 'cylinder') {
+    body.across = sweep.points.slice(0, 2).map(round);
+    body.width = [round(sweep.points[2])];
+  } else {
+    body.corners = sweep.points.map(round);
+  }
+  stopSweep();
+  send(body);
 }
 
 function drawLabels(g) {
@@ -288,7 +366,55 @@ function photoPoint(e) {
   return [Math.max(0, Math.min(photoCanvas.width, x)), Math.max(0, Math.min(photoCanvas.height, y))];
 }
 
+$('sweep-tool').addEventListener('click', () => {
+  if (sweep) {
+    stopSweep();
+    $('message').textContent = '';
+    return;
+  }
+  boxing = false;
+  $('box-tool').setAttribute('aria-pressed', 'false');
+  photoCanvas.classList.remove('boxing');
+  sweep = { kind: $('sweep-kind').value, points: [], axis: null };
+  $('sweep-tool').setAttribute('aria-pressed', 'true');
+  photoCanvas.classList.add('sweeping');
+  sweepMessage();
+});
+photoCanvas.addEventListener('pointerdown', (e) => {
+  if (!sweep) return;
+  const p = photoPoint(e);
+  if (sweep.points.length < 3) {
+    sweep.points.push(p);
+    sweepMessage();
+  } else {
+    sweep.axis = [p];
+    photoCanvas.setPointerCapture(e.pointerId);
+  }
+  drawPhoto();
+});
+photoCanvas.addEventListener('pointermove', (e) => {
+  if (!sweep || !sweep.axis) return;
+  const p = photoPoint(e);
+  const last = sweep.axis[sweep.axis.length - 1];
+  if (Math.hypot(p[0] - last[0], p[1] - last[1]) >= 8 && sweep.axis.length < 200) sweep.axis.push(p);
+  drawPhoto();
+});
+photoCanvas.addEventListener('pointerup', (e) => {
+  if (!sweep || !sweep.axis) return;
+  const p = photoPoint(e);
+  const last = sweep.axis[sweep.axis.length - 1];
+  if (Math.hypot(p[0] - last[0], p[1] - last[1]) >= 1 && sweep.axis.length < 200) sweep.axis.push(p);
+  if (sweep.axis.length < 2) {
+    sweep.axis = null;
+    $('message').textContent = `The axis needs a drag, not a click. ${SWEEP_AXIS}`;
+    drawPhoto();
+    return;
+  }
+  sendSweep();
+});
+
 $('box-tool').addEventListener('click', () => {
+  if (sweep) stopSweep();
   boxing = !boxing;
   $('box-tool').setAttribute('aria-pressed', String(boxing));
   photoCanvas.classList.toggle('boxing', boxing);
