@@ -91,11 +91,13 @@ def model_name(photo: Path) -> str:
 
 
 def fit_mask_set(
-    image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg
+    image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg, assign=None
 ) -> tuple[FittedParts, str | None]:
-    """The modeling stage's fit (no CAD kernel needed), and where its focal came from."""
+    """The modeling stage's fit (no CAD kernel needed), and where its focal came from.
+    ``assign``: profile mask -> body mask pairs that override the labelling (the studio's
+    "this profile belongs to that body")."""
     focal, source = _focal(image, photo, focal_px, fov_deg)
-    return fit_parts(mask_set, focal_px=focal, classifier=trajectory_classifier()), source
+    return fit_parts(mask_set, focal_px=focal, classifier=trajectory_classifier(), assign=assign), source
 
 
 def _graph(fit: FittedParts, source: str | None, photo: Path, size_mm: float) -> ModelingResult:

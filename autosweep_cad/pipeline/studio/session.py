@@ -42,8 +42,8 @@ import numpy as np
 
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.staging import check_output_dir, staged_dir
-from recognition.masks import Box, MaskClass, MaskSet, exif_focal_px, load_photo, read_masks
-from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
+from recognition.masks import Box, MaskClass, MaskSet, load_photo, read_masks
+from recognition.modeling import FittedParts, ModelingResult, graph_from_fit
 
 if TYPE_CHECKING:
     from recognition.modeling.strokes import BoxStrokes, CylinderStrokes
@@ -172,14 +172,11 @@ class Session:
 
     def _fit(self, work: Work) -> tuple[FittedParts, str | None]:
         """The modeling stage's fit of ``work``'s masks, and where its focal came from."""
-        from autosweep_cad.pipeline.run import fit_mask_set, trajectory_classifier
+        from autosweep_cad.pipeline.run import fit_mask_set
 
-        if not work.assign:
-            return fit_mask_set(self.image, work.masks, self.photo, focal_px=None, fov_deg=None)
-        # As fit_mask_set with no --focal-px or --fov: the EXIF focal, else estimated.
-        focal = exif_focal_px(self.photo)
-        fit = fit_parts(work.masks, focal_px=focal, classifier=trajectory_classifier(), assign=dict(work.assign))
-        return fit, "EXIF" if focal is not None else None
+        return fit_mask_set(
+            self.image, work.masks, self.photo, focal_px=None, fov_deg=None, assign=dict(work.assign) or None
+        )
 
     def _graph(self, fit: FittedParts, work: Work, size_mm: float) -> ModelingResult:
         """The fitted parts as a graph ``size_mm`` across, ``work``'s number edits applied."""
