@@ -16,7 +16,7 @@ from autosweep_cad.graph import (
     Part,
     PartGraph,
 )
-from autosweep_cad.graph.transform import with_points
+from autosweep_cad.graph.transform import rotation_between, with_points
 
 #: A child end counts as touching its parent within this fraction of the parent's size.
 ATTACH_REL = 0.02
@@ -115,18 +115,6 @@ class Frames:
         return float(np.linalg.norm(span) + 2 * self.part.profile.half_extent_in_plane() * self.scale.max())
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    if c < -1 + 1e-12:  # opposite: turn half a circle about any perpendicular axis
-        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
-        axis /= np.linalg.norm(axis)
-        return 2 * np.outer(axis, axis) - np.eye(3)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
-
-
 def reattach(child: Part, old: Part, new: Part) -> Part:
     """Move ``child`` so that its ends that touch ``old`` touch ``new`` the same way."""
     fo, fn = Frames(old), Frames(new)
@@ -148,7 +136,7 @@ def reattach(child: Part, old: Part, new: Part) -> Part:
         raise PartGraphError(f"{child.name}.trajectory", f"both ends would meet after editing '{old.name}'")
     u0, u1 = d0 / np.linalg.norm(d0), d1 / np.linalg.norm(d1)
     normal = np.asarray(child.trajectory.plane.normal, dtype=float)
-    new_normal = _rotation_between(u0, u1) @ normal
+    new_normal = rotation_between(u0, u1) @ normal
     w0, w1 = np.cross(normal, u0), np.cross(new_normal, u1)
     rel = pts - a0
     along = rel @ u0 / np.linalg.norm(d0)

@@ -56,6 +56,8 @@ def subtree(graph: PartGraph, name: str) -> list[str]:
 def _check_coaxial(graph: PartGraph, where: str) -> None:
     import numpy as np
 
+    if not graph.relations:
+        return
     pts = np.array([pt for p in graph.parts for pt in p.trajectory.points], dtype=float)
     size = max(float(np.linalg.norm(np.ptp(pts, axis=0))), 1e-9)
     for r in graph.relations:

@@ -22,7 +22,7 @@ from autosweep_cad.graph.model import (
     TrajectoryPlane,
 )
 
-__all__ = ["placed", "scaled_profile", "transformed", "tuple3", "with_points"]
+__all__ = ["placed", "rotation_between", "scaled_profile", "transformed", "tuple3", "with_points"]
 
 
 def tuple3(v: np.ndarray) -> tuple[float, float, float]:
@@ -67,3 +67,15 @@ def placed(graph: PartGraph, rotation: np.ndarray, offset: np.ndarray, *, prefix
         parts.append(replace(moved, name=prefix + p.name, parent=None if p.parent is None else prefix + p.parent))
     relations = tuple(replace(r, parts=tuple(prefix + n for n in r.parts)) for r in graph.relations)
     return replace(graph, parts=tuple(parts), relations=relations).validated()
+
+
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-12:  # opposite: turn half a circle about any perpendicular axis
+        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)

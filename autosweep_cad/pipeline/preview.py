@@ -184,6 +184,9 @@ def part_silhouettes(
 
 # --- overlay.png ----------------------------------------------------------------------------
 
+#: The photo with the masks and the model's outline (:func:`overlay`, written by ``run``).
+OVERLAY_FILENAME = "overlay.png"
+
 #: The model's outline (bright) and the halo under it (dark): one reads on light photos,
 #: the other on dark ones.
 OUTLINE_RGB = (70, 255, 70)

@@ -156,11 +156,11 @@ def _write_overlay(
     """``overlay.png``: the masks and the model's outline over the photo."""
     from PIL import Image
 
-    from autosweep_cad.pipeline.preview import overlay
+    from autosweep_cad.pipeline.preview import OVERLAY_FILENAME, overlay
 
     masks_drawn = [(i.cls.value, i.mask) for i in mask_set.instances]
     drawn = overlay(image, graph, masks_drawn, confidences=confidences, seen=seen)
-    Image.fromarray(drawn).save(stage / "overlay.png", compress_level=1)
+    Image.fromarray(drawn).save(stage / OVERLAY_FILENAME, compress_level=1)
 
 
 def build_and_write(

@@ -34,7 +34,7 @@ from recognition.modeling.profile_fit import (
     Circle3D,
     Rect3D,
 )
-from recognition.modeling.relations import Coaxial, coaxial_pair, reach_hidden
+from recognition.modeling.relations import Coaxial, coaxial_pair, reach_hidden, root_of
 from recognition.modeling.sweep import SweptAxis
 
 TRAJECTORY_POINTS = 24
@@ -87,14 +87,9 @@ def place_by_contact(
     """
     from scipy.ndimage import binary_dilation
 
-    def root(n: str) -> str:
-        while (parent := fitted[n].parent) is not None and parent in fitted:
-            n = parent
-        return n
-
     groups: dict[str, list[str]] = {}
     for n in fitted:
-        groups.setdefault(root(n), []).append(n)
+        groups.setdefault(root_of(fitted, n), []).append(n)
     pairs: list[Coaxial] = []
     if len(groups) < 2:
         return pairs

@@ -133,12 +133,14 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
     ref = parent.ref - (parent.ref @ a) * a
     ref /= np.linalg.norm(ref)
     side = np.cross(a, ref)
+    rays = k.ray(path2)
+    ray_len = np.linalg.norm(rays, axis=1)
     best, best_cost = parent.ref, math.inf
     for deg in HANDLE_TURNS_DEG:
         for sign in (1.0, -1.0) if deg else (1.0,):
             t = math.radians(sign * deg)
             n = math.cos(t) * ref + math.sin(t) * side
-            if np.any(np.abs(k.ray(path2) @ n) < 1e-3 * np.linalg.norm(k.ray(path2), axis=1)):
+            if np.any(np.abs(rays @ n) < 1e-3 * ray_len):
                 continue
             pts3 = onto_plane(path2, pc[0], n, k)
             if np.any(pts3[:, 2] <= 0):

@@ -21,11 +21,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from autosweep_cad.graph.camera import Intrinsics
+from autosweep_cad.graph.transform import rotation_between
 from recognition.modeling.fitted import Fitted
 from recognition.modeling.profile_fit import Rect3D
 from recognition.modeling.sweep import SweptAxis
 
-__all__ = ["COAXIAL_DEG", "Coaxial", "coaxial_clusters", "coaxial_pair", "reach_hidden", "snap_coaxial"]
+__all__ = ["COAXIAL_DEG", "Coaxial", "coaxial_clusters", "coaxial_pair", "reach_hidden", "root_of", "snap_coaxial"]
 
 #: Two straight parts are coaxial where their 3D axes are within this angle ...
 COAXIAL_DEG = 12.0
@@ -172,7 +173,8 @@ def reach_hidden(fitted: dict[str, Fitted], stems: list[str], into: str, mask: n
 ON_AXIS_DEG = 1.0
 
 
-def _root(fitted: dict[str, Fitted], n: str) -> str:
+def root_of(fitted: dict[str, Fitted], n: str) -> str:
+    """The part at the top of ``n``'s parent chain (the root of its rigid group)."""
     while (parent := fitted[n].parent) is not None and parent in fitted:
         n = parent
     return n
@@ -210,14 +212,6 @@ def coaxial_clusters(fitted: dict[str, Fitted], pairs: list[Coaxial], k: Intrins
     return [members for members in sets.values() if len(members) >= 2]
 
 
-def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` to unit vector ``b`` (not opposite)."""
-    v = np.cross(a, b)
-    c = float(a @ b)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
-
 def _moved(f: Fitted, rot: np.ndarray, about: np.ndarray, shift: np.ndarray) -> Fitted:
     """``f`` turned by ``rot`` about the point ``about``, then shifted (camera frame)."""
     from recognition.modeling.profile_fit import Circle3D
@@ -242,10 +236,10 @@ def snap_coaxial(fitted: dict[str, Fitted], cluster: list[str]) -> None:
     axis is its longest member fitted from its own profile: a stem only carries its
     parent's direction on and is no evidence of its own. Each group (a root and what
     hangs from it) turns and shifts rigidly."""
-    roots = sorted({_root(fitted, n) for n in cluster}, key=list(fitted).index)
+    roots = sorted({root_of(fitted, n) for n in cluster}, key=list(fitted).index)
     axes = {}
     for r in roots:
-        members = [n for n in cluster if _root(fitted, n) == r]
+        members = [n for n in cluster if root_of(fitted, n) == r]
         own = [n for n in members if fitted[n].profile is not None] or members
         axes[r] = max(own, key=lambda n: _length(fitted[n]))
     ref_dir = _axis(fitted[axes[roots[0]]])[1]
@@ -261,10 +255,10 @@ def snap_coaxial(fitted: dict[str, Fitted], cluster: list[str]) -> None:
     common /= np.linalg.norm(common)
     point = (w[:, None] * np.asarray(mids)).sum(axis=0)
     for r, d, mid in zip(roots, dirs, mids):
-        rot = _rotation(d, common)
+        rot = rotation_between(d, common)
         off = mid - point
         shift = (point + (off @ common) * common) - mid
-        for n in [m for m in fitted if _root(fitted, m) == r]:
+        for n in [m for m in fitted if root_of(fitted, m) == r]:
             fitted[n] = _moved(fitted[n], rot, mid, shift)
 
 

@@ -99,6 +99,23 @@ def mask_runs(
     return neg, pos
 
 
+def _across(c2: np.ndarray, before: np.ndarray, after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit image directions across the projected axis at frames between ``before`` and
+    ``after`` (indices into ``c2``), and the length of the chord they were taken from."""
+    d2 = c2[after] - c2[before]
+    d2n = np.linalg.norm(d2, axis=1)
+    d2 = d2 / np.maximum(d2n, 1e-300)[:, None]
+    return np.column_stack([-d2[:, 1], d2[:, 0]]), d2n
+
+
+def _span(k: Intrinsics, outlines: np.ndarray, c2: np.ndarray, across: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of each frame's projected ``outlines`` (m, q, 3) along ``across``, from its
+    projected centre ``c2``."""
+    m, q, _ = outlines.shape
+    proj = np.einsum("mqd,md->mq", k.project(outlines.reshape(-1, 3)).reshape(m, q, 2) - c2[:, None, :], across)
+    return proj.min(axis=1), proj.max(axis=1)
+
+
 def section_outlines(
     centres: np.ndarray, tangents: np.ndarray, ref: np.ndarray, half: tuple[float, float] | None, n: int = 32
 ) -> np.ndarray:
@@ -153,26 +170,20 @@ def sweep_axis(
     sizes[0] = size0
     c2 = k.project(pts)
     # Every frame at once (one pass over the mask, one projection of all sections).
-    d2 = c2[np.minimum(np.arange(frames) + 1, frames - 1)] - c2[np.maximum(np.arange(frames) - 1, 0)]
-    d2n = np.linalg.norm(d2, axis=1)
-    d2 = d2 / np.maximum(d2n, 1e-300)[:, None]
-    across = np.column_stack([-d2[:, 1], d2[:, 0]])
+    idx = np.arange(frames)
+    across, d2n = _across(c2, np.maximum(idx - 1, 0), np.minimum(idx + 1, frames - 1))
     neg, pos = mask_runs(mask, c2, across)
     width = pos - neg
     unit = section_outlines(pts, tang, ref, half)
-    m, q, _ = unit.shape
-
-    def extents(points: np.ndarray) -> np.ndarray:
-        proj = np.einsum("mqd,md->mq", k.project(points.reshape(-1, 3)).reshape(m, q, 2) - c2[:, None, :], across)
-        return proj.max(axis=1) - proj.min(axis=1)
-
-    extent = extents(unit)
+    lo, hi = _span(k, unit, c2, across)
+    extent = hi - lo
     good = (d2n >= 1e-9) & np.isfinite(width) & (extent > 1e-9)
     good[0] = False
     # Projected extent is nearly linear in the section size: two fixed-point steps.
     size = np.where(good, width / np.where(good, extent, 1.0), np.nan)
     scaled = pts[:, None, :] + np.nan_to_num(size)[:, None, None] * (unit - pts[:, None, :])
-    size = size * width / np.maximum(extents(scaled), 1e-9)
+    lo, hi = _span(k, scaled, c2, across)
+    size = size * width / np.maximum(hi - lo, 1e-9)
     sizes[good] = size[good]
     valid = np.isfinite(sizes)
     if valid.sum() < 2:
@@ -236,14 +247,9 @@ def recentred(
         delta = np.zeros(m)
         across_of = np.zeros((m, 2))
         if len(frames):
-            d2 = c2[frames + 1] - c2[frames - 1]
-            d2n = np.linalg.norm(d2, axis=1)
-            d2 = d2 / np.maximum(d2n, 1e-300)[:, None]
-            across = np.column_stack([-d2[:, 1], d2[:, 0]])
+            across, d2n = _across(c2, frames - 1, frames + 1)
             neg, pos = mask_runs(mask, c2[frames], across)
-            sec = k.project(section_outlines(pts[frames], tang[frames], ref, half).reshape(-1, 3))
-            proj = np.einsum("mqd,md->mq", sec.reshape(len(frames), -1, 2) - c2[frames, None, :], across)
-            lo, hi = proj.min(axis=1), proj.max(axis=1)
+            lo, hi = _span(k, section_outlines(pts[frames], tang[frames], ref, half), c2[frames], across)
             good = (d2n >= 1e-9) & np.isfinite(neg) & (hi - lo > 1e-9)
             # The section scaled to the run's width is centred where its extent's middle
             # is; under perspective that is not the projected centre.

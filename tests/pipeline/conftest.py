@@ -19,3 +19,14 @@ def mug_studio(tmp_path_factory):
     )
     yield session
     session.close()
+
+
+@pytest.fixture
+def studio(mug_studio):
+    """The shared studio session, back at its first version after the test (every
+    correction undone)."""
+    first = mug_studio.current
+    yield mug_studio
+    while mug_studio.can_undo:
+        mug_studio.undo()
+    assert mug_studio.current is first

@@ -44,15 +44,6 @@ RUN_FILES = {
 }
 
 
-@pytest.fixture
-def studio(mug_studio):
-    first = mug_studio.current
-    yield mug_studio
-    while mug_studio.can_undo:
-        mug_studio.undo()
-    assert mug_studio.current is first
-
-
 def _names(version) -> set[str]:
     return {i.name for i in version.work.masks.instances}
 

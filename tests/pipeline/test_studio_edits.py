@@ -34,15 +34,6 @@ SCENE_SEED = 3
 PROFILE, BODY, HANDLE = "cylinder_profile_0", "cylinder_body_1", "cylinder_body_0"
 
 
-@pytest.fixture
-def studio(mug_studio):
-    first = mug_studio.current
-    yield mug_studio
-    while mug_studio.can_undo:
-        mug_studio.undo()
-    assert mug_studio.current is first
-
-
 @pytest.fixture(scope="module")
 def mug_masks(tmp_path_factory):
     from recognition.synth.engine import SynthConfig, write_scene

@@ -35,6 +35,9 @@ from typing import Any
 from aiohttp import hdrs, web
 
 from autosweep_cad.errors import AutosweepError, BadInputError
+from autosweep_cad.files.export import FILENAMES
+from autosweep_cad.files.scripts import SCRIPT_FILENAMES
+from autosweep_cad.pipeline.preview import OVERLAY_FILENAME, PREVIEW_FILENAME
 from autosweep_cad.pipeline.studio.session import HISTORY, Session
 
 __all__ = ["FILES", "MAX_BODY", "Running", "Studio", "allowed_hosts", "make_app", "start"]
@@ -43,19 +46,7 @@ __all__ = ["FILES", "MAX_BODY", "Running", "Studio", "allowed_hosts", "make_app"
 MAX_BODY = 1 << 20
 STATIC = Path(__file__).with_name("static")
 #: The files of a version the page may fetch or download (``GET /files/NAME``).
-FILES = frozenset(
-    {
-        "model.step",
-        "model.stl",
-        "model.3mf",
-        "model.glb",
-        "parts.json",
-        "overlay.png",
-        "preview.png",
-        "model_build123d.py",
-        "model_cadquery.py",
-    }
-)
+FILES = frozenset({*FILENAMES.values(), OVERLAY_FILENAME, PREVIEW_FILENAME, *SCRIPT_FILENAMES})
 CONTENT_TYPES = {
     ".html": "text/html; charset=utf-8",
     ".js": "text/javascript; charset=utf-8",
