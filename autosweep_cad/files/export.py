@@ -107,6 +107,9 @@ _RELS = """<?xml version="1.0" encoding="UTF-8"?>
 
 
 _PRUSA_NS = "http://schemas.slic3r.org/3mf/2017/06"
+#: One vertex and one triangle of a 3MF mesh, as %-formats (``{part}``: its base material).
+_VERTEX = '<vertex x="%.6f" y="%.6f" z="%.6f"/>\n'
+_TRIANGLE = '<triangle v1="%d" v2="%d" v3="%d" pid="1" p1="{part}"/>\n'
 
 
 def write_3mf(
@@ -145,19 +148,17 @@ def write_3mf(
     for object_id, (object_name, members) in enumerate(groups, start=2):
         out.write(f'<object id="{object_id}" type="model" name={quoteattr(object_name)}><mesh><vertices>\n')
         for k in members:
-            out.writelines(
-                f'<vertex x="{x:.6f}" y="{y:.6f}" z="{z:.6f}"/>\n' for x, y, z in meshes[k][1].vertices.tolist()
-            )
+            # One %-format over the whole mesh, not an f-string per vertex: the same text, faster.
+            v = meshes[k][1].vertices
+            out.write(_VERTEX * len(v) % tuple(v.ravel().tolist()))
         out.write("</vertices><triangles>\n")
         config.append(f'<object id="{object_id}" instances_count="1">\n')
         config.append(f'<metadata type="object" key="name" value={quoteattr(object_name)}/>\n')
         vertex_offset = triangle_offset = 0
         for k in members:
             name, mesh = meshes[k]
-            out.writelines(
-                f'<triangle v1="{a}" v2="{b}" v3="{c}" pid="1" p1="{k}"/>\n'
-                for a, b, c in (mesh.faces + vertex_offset).tolist()
-            )
+            triangle = _TRIANGLE.replace("{part}", str(k))
+            out.write(triangle * len(mesh.faces) % tuple((mesh.faces + vertex_offset).ravel().tolist()))
             last = triangle_offset + len(mesh.faces) - 1
             config.append(
                 f'<volume firstid="{triangle_offset}" lastid="{last}">\n'

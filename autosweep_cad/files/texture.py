@@ -35,6 +35,12 @@ MIN_RINGS = 64
 #: A vertex counts as unoccluded when it lies within this fraction of the model's size
 #: behind the nearest surface the depth buffer saw.
 DEPTH_SLACK_REL = 5e-3
+#: Samples per triangle edge at most, in :func:`depth_buffer`.
+MAX_STEPS = 256
+#: Samples splatted per batch by :func:`depth_buffer`: few enough that the batch's work
+#: arrays stay in the CPU's cache (all of a triangle group's samples at once were several
+#: times slower).
+SPLAT_BATCH = 1 << 15
 
 
 @dataclass(frozen=True)
@@ -76,36 +82,82 @@ def depth_buffer(camera: Camera, meshes: Sequence[TriMesh]) -> np.ndarray:
     Each triangle is sampled at a density of about two points per pixel edge, so the
     buffer has no holes inside a triangle. Pixels nothing covers hold +inf.
     """
-    h, w = camera.height, camera.width
-    buf = np.full(h * w, np.inf)
-    for mesh in meshes:
-        xy, z = project(camera, mesh.vertices)
-        tri_xy, tri_z = xy[mesh.faces], z[mesh.faces]
-        front = np.all(tri_z > 0, axis=1)
+    return _splat(camera.height, camera.width, [(*project(camera, m.vertices), m.faces) for m in meshes])
+
+
+def _splat(h: int, w: int, projected: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
+    """:func:`depth_buffer` of meshes already projected: ``(xy (n, 2), z (n,), faces (m, 3))``
+    each."""
+    buf = np.full(h * w + 1, np.inf)  # the last cell takes the samples outside the image
+    # Work arrays for one batch, reused: a triangle's samples at least.
+    cap = max(SPLAT_BATCH, (MAX_STEPS + 1) * (MAX_STEPS + 2) // 2)
+    pts_work, index_work, cell_work = np.empty((cap, 2)), np.empty(cap), np.empty(cap, dtype=np.intp)
+    for xy, z, faces in projected:
+        tri_xy, tri_z = xy[faces], z[faces]
+        front = (tri_z[:, 0] > 0) & (tri_z[:, 1] > 0) & (tri_z[:, 2] > 0)
         tri_xy, tri_z = tri_xy[front], tri_z[front]
-        edge = np.max(np.linalg.norm(tri_xy - np.roll(tri_xy, 1, axis=1), axis=2), axis=1)
-        steps = np.clip(np.ceil(2 * edge).astype(int), 1, 256)
-        for k in np.unique(steps):
-            sel = steps == k
-            i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-            keep = i + j <= k
-            a, b = i[keep] / k, j[keep] / k
-            bary = np.column_stack([1 - a - b, a, b])  # (p, 3)
-            # Batched matrix products (BLAS); einsum took most of the export's time here.
-            pts = np.matmul(bary, tri_xy[sel]).reshape(-1, 2)
-            dep = (tri_z[sel] @ bary.T).reshape(-1)
-            col, row = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
-            ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-            np.minimum.at(buf, row[ok] * w + col[ok], dep[ok])
-    return buf.reshape(h, w)
+        # The longest edge in pixels, and the box round the corners (reductions over
+        # a short axis written out: several times faster, and the same numbers).
+        a, b, c = tri_xy[:, 0], tri_xy[:, 1], tri_xy[:, 2]
+        edge = np.maximum(np.maximum(_length(a - c), _length(b - a)), _length(c - b))
+        steps = np.clip(np.ceil(2 * edge).astype(int), 1, MAX_STEPS)
+        # A triangle whose corners lie a pixel inside the image has all its samples in it
+        # (a sample is a convex combination of the corners, off by rounding only).
+        lo, hi = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
+        inside = (lo[:, 0] >= 1) & (lo[:, 1] >= 1) & (hi[:, 0] < w - 1) & (hi[:, 1] < h - 1)
+        for k in np.unique(steps).tolist():
+            sel = np.flatnonzero(steps == k)
+            bary = _lattice(k)
+            # The depths in one product over the whole group: BLAS rounds an entry in the
+            # last bit differently by where it falls in the product, and a group at once
+            # gives the buffer of one pass over the group, to the bit.
+            dep = tri_z[sel] @ bary.T  # (n, p)
+            per = max(1, SPLAT_BATCH // len(bary))
+            for start in range(0, len(sel), per):
+                t = sel[start : start + per]
+                n = len(t) * len(bary)
+                pts, index, cell = pts_work[:n], index_work[:n], cell_work[:n]
+                # Batched products (BLAS), one per triangle: einsum took most of the
+                # export's time here.
+                np.matmul(bary, tri_xy[t], out=pts.reshape(len(t), len(bary), 2))
+                np.floor(pts, out=pts)
+                col, row = pts[:, 0], pts[:, 1]
+                np.multiply(row, w, out=index)
+                index += col  # y * w + x, exact: whole numbers far below 2**53
+                if not inside[t].all():
+                    index[(col < 0) | (col >= w) | (row < 0) | (row >= h)] = h * w
+                np.copyto(cell, index, casting="unsafe")
+                np.minimum.at(buf, cell, dep[start : start + per].reshape(-1))
+    return buf[: h * w].reshape(h, w)
+
+
+def _lattice(k: int) -> np.ndarray:
+    """(p, 3) barycentric weights of the samples ``(i / k, j / k)``, ``i + j <= k``, ``i``
+    major: ``(1 - a - b, a, b)``."""
+    step = np.arange(k + 1) / k  # i / k and j / k, each divided once
+    run = np.arange(k + 1, 0, -1)  # the samples of each i
+    j = np.arange(len(step) * (k + 2) // 2) - np.repeat(np.cumsum(run) - run, run)
+    out = np.empty((len(j), 3))
+    out[:, 1] = np.repeat(step, run)
+    out[:, 2] = step[j]
+    out[:, 0] = 1 - out[:, 1] - out[:, 2]
+    return out
+
+
+def _length(d: np.ndarray) -> np.ndarray:
+    """Lengths of the vectors ``d`` : (n, 2), as ``np.linalg.norm(d, axis=1)`` gives them."""
+    x, y = d[:, 0], d[:, 1]
+    return np.sqrt(x * x + y * y)
 
 
 def _vertex_normals(mesh: TriMesh) -> np.ndarray:
     v = mesh.vertices[mesh.faces]
     fn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    out = np.zeros_like(mesh.vertices)
-    for c in range(3):
-        np.add.at(out, mesh.faces[:, c], fn)
+    # Each vertex sums its faces' normals in the order np.add.at over the three corner
+    # columns would: bincount adds its weights in input order too, and is much faster.
+    corner = mesh.faces.T.ravel()
+    n_v = len(mesh.vertices)
+    out = np.column_stack([np.bincount(corner, weights=np.tile(fn[:, d], 3), minlength=n_v) for d in range(3)])
     n = np.linalg.norm(out, axis=1, keepdims=True)
     return out / np.maximum(n, 1e-300)
 
@@ -202,13 +254,13 @@ def project_photo(graph: PartGraph, meshes: Sequence[tuple[str, TriMesh]], photo
         raise ValueError("the graph has no camera to project the photo through")
     meshes = [(name, densify(mesh)) for name, mesh in meshes]
     _, _, eye = _camera_matrices(camera)
-    depth = depth_buffer(camera, [m for _, m in meshes])
+    projected = [project(camera, m.vertices) for _, m in meshes]
+    depth = _splat(camera.height, camera.width, [(xy, z, m.faces) for (xy, z), (_, m) in zip(projected, meshes)])
     allv = np.concatenate([m.vertices for _, m in meshes])
     size = float(np.linalg.norm(np.ptp(allv, axis=0)))
     slack = DEPTH_SLACK_REL * size
     out = []
-    for (_, mesh), part in zip(meshes, graph.parts):
-        xy, z = project(camera, mesh.vertices)
+    for (_, mesh), part, (xy, z) in zip(meshes, graph.parts, projected):
         normals = _vertex_normals(mesh)
         to_eye = eye - mesh.vertices
         cos = np.einsum("ij,ij->i", normals, to_eye) / np.maximum(np.linalg.norm(to_eye, axis=1), 1e-300)

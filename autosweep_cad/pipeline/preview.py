@@ -69,18 +69,45 @@ def graph_mesh(graph: PartGraph) -> SceneMesh:
     return SceneMesh(np.concatenate(verts), np.concatenate(faces), np.concatenate(owner), graph.names)
 
 
+#: :func:`frame_camera`'s vertical field of view (degrees) and the room it leaves round
+#: the model's bounding sphere.
+FRAME_VFOV_DEG = 35.0
+FRAME_MARGIN = 1.15
+
+
 def frame_camera(
     graph: PartGraph,
     *,
     width: int,
     height: int,
-    vfov_deg: float = 35.0,
+    vfov_deg: float = FRAME_VFOV_DEG,
     elevation_deg: float = 25.0,
     azimuth_deg: float = -60.0,
-    margin: float = 1.15,
+    margin: float = FRAME_MARGIN,
 ) -> Camera:
     """A camera that frames the whole model (for figures)."""
-    v = graph_mesh(graph).vertices
+    return _frame(
+        graph_mesh(graph).vertices,
+        width=width,
+        height=height,
+        vfov_deg=vfov_deg,
+        elevation_deg=elevation_deg,
+        azimuth_deg=azimuth_deg,
+        margin=margin,
+    )
+
+
+def _frame(
+    v: np.ndarray,
+    *,
+    width: int,
+    height: int,
+    elevation_deg: float,
+    azimuth_deg: float,
+    vfov_deg: float = FRAME_VFOV_DEG,
+    margin: float = FRAME_MARGIN,
+) -> Camera:
+    """:func:`frame_camera` of the model's vertices ``v`` : (n, 3) world."""
     centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
     radius = float(np.linalg.norm(v - centre, axis=1).max())
     half = math.radians(min(vfov_deg, vfov_deg * width / height) / 2)
@@ -92,9 +119,14 @@ def frame_camera(
 
 def _rasterize_graph(graph: PartGraph, camera: Camera, supersample: int = 1) -> tuple[SceneMesh, np.ndarray, Raster]:
     scene = graph_mesh(graph)
+    return (scene, *_rasterize_scene(scene, camera, supersample))
+
+
+def _rasterize_scene(scene: SceneMesh, camera: Camera, supersample: int = 1) -> tuple[np.ndarray, Raster]:
+    """The scene's vertices in the camera frame, and its raster through ``camera``."""
     k = Intrinsics.of(camera).scaled(supersample)
     vc = world_to_camera(scene.vertices, camera.world_from_camera)
-    return scene, vc, rasterize(vc, scene.faces, k)
+    return vc, rasterize(vc, scene.faces, k)
 
 
 def render_graph(
@@ -111,13 +143,20 @@ def render_graph(
     camera = camera or graph.camera
     if camera is None:
         raise ValueError("the graph has no camera; pass one (see frame_camera)")
-    scene, vc, r = _rasterize_graph(graph, camera, supersample)
+    return _render(graph_mesh(graph), graph, camera, background=background, supersample=supersample, edges=edges)
+
+
+def _render(
+    scene: SceneMesh, graph: PartGraph, camera: Camera, *, background, supersample: int, edges: bool
+) -> np.ndarray:
+    """:func:`render_graph` of ``graph`` whose mesh is ``scene`` (:func:`graph_mesh`)."""
+    vc, r = _rasterize_scene(scene, camera, supersample)
     hit = r.hit
     normals = pixel_normals(r, vc, scene.faces)[hit]
     h, w = r.face.shape
     k = Intrinsics.of(camera).scaled(supersample)
-    jj, ii = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    rays = np.stack([(jj - k.cx) / k.fx, (ii - k.cy) / k.fy, np.ones_like(jj)], -1)[hit]
+    ii, jj = np.nonzero(hit)  # the hit pixels, in the order of a boolean index
+    rays = np.stack([(jj + 0.5 - k.cx) / k.fx, (ii + 0.5 - k.cy) / k.fy, np.ones(len(jj))], -1)
     view = -rays / np.linalg.norm(rays, axis=1, keepdims=True)
     colors = [p.color or DEFAULT_COLOR for p in graph.parts]
     table = srgb_to_linear(np.array([[int(c[i : i + 2], 16) / 255 for i in (1, 3, 5)] for c in colors]))
@@ -125,10 +164,10 @@ def render_graph(
     n = hit.sum()
     lights = [Light((0.4, 0.7, 0.6), intensity=0.85), Light((-0.6, 0.2, 0.8), intensity=0.35)]
     rgb = shade(normals, view, table[part], np.full(n, 0.25), np.full(n, 40.0), np.zeros(n), lights, ambient=0.22)
+    # To sRGB pixel by pixel: the background's colour once, the model's where it is.
     img = np.empty((h, w, 3))
-    img[:] = srgb_to_linear(np.asarray(background, dtype=float))
-    img[hit] = rgb
-    img = linear_to_srgb(img)
+    img[:] = linear_to_srgb(srgb_to_linear(np.asarray(background, dtype=float)))
+    img[hit] = linear_to_srgb(rgb)
     if edges:
         owner = np.full((h, w), -1)
         owner[hit] = part
@@ -438,10 +477,10 @@ PREVIEW_BACKGROUND = (0.95, 0.95, 0.94)
 PREVIEW_FILENAME = "preview.png"
 
 
-def _framed(graph: PartGraph, cam: Camera, size: int) -> Camera:
-    """``cam`` with its image cropped square around the model and scaled to ``size``: the
-    same viewpoint, the model filling the picture."""
-    v = world_to_camera(graph_mesh(graph).vertices, cam.world_from_camera)
+def _framed(vertices: np.ndarray, cam: Camera, size: int) -> Camera:
+    """``cam`` with its image cropped square around the model (``vertices`` : (n, 3)
+    world) and scaled to ``size``: the same viewpoint, the model filling the picture."""
+    v = world_to_camera(vertices, cam.world_from_camera)
     v = v[v[:, 2] > 1e-6]
     if len(v):
         px = cam.intrinsics.project(v)
@@ -469,16 +508,17 @@ def preview(graph: PartGraph, *, height: int = 512, from_camera: bool = True) ->
     from its recovered camera and from a three-quarter view (30° above, 45° round from the
     front); without the camera (none in the graph, or ``from_camera`` false: a built or
     edited graph), from the three-quarter view and the front (-Y)."""
-    quarter = frame_camera(graph, width=height, height=height, elevation_deg=30.0, azimuth_deg=-45.0)
+    scene = graph_mesh(graph)  # one tessellation for the framing and both views
+    quarter = _frame(scene.vertices, width=height, height=height, elevation_deg=30.0, azimuth_deg=-45.0)
     if from_camera and graph.camera is not None:
         views = [("photo's camera", graph.camera), ("three-quarter", quarter)]
     else:
-        front = frame_camera(graph, width=height, height=height, elevation_deg=0.0, azimuth_deg=-90.0)
+        front = _frame(scene.vertices, width=height, height=height, elevation_deg=0.0, azimuth_deg=-90.0)
         views = [("three-quarter", quarter), ("front", front)]
-    views = [(title, _framed(graph, cam, height)) for title, cam in views]
+    views = [(title, _framed(scene.vertices, cam, height)) for title, cam in views]
     # No supersampling: the dark edges hide the stair steps, at a quarter of the cost.
     tiles = [
-        _caption(render_graph(graph, cam, background=PREVIEW_BACKGROUND, supersample=1, edges=True), t)
+        _caption(_render(scene, graph, cam, background=PREVIEW_BACKGROUND, supersample=1, edges=True), t)
         for t, cam in views
     ]
     rule = np.full((height, 1, 3), 200, dtype=np.uint8)
