@@ -32,6 +32,8 @@ __all__ = [
     "MaskError",
     "MaskSet",
     "exif_focal_px",
+    "label_regions",
+    "largest_piece",
     "load_photo",
     "read_masks",
     "write_masks",
@@ -177,7 +179,7 @@ class MaskSet:
         for inst in self.instances:
             clipped = inst.mask & inside
             if clipped.sum() >= BOX_KEEP_SHARE * inst.area:
-                kept.append(Instance(inst.cls, inst.number, _largest_piece(clipped), inst.source))
+                kept.append(Instance(inst.cls, inst.number, largest_piece(clipped), inst.source))
         bodies = self.union([i for i in kept if i.cls.is_body])
         kept = [i for i in kept if i.cls.is_body or (i.mask & bodies).any()]
         names: dict[str, str] = {}
@@ -191,11 +193,20 @@ class MaskSet:
         return MaskSet(self.width, self.height, tuple(renumbered), self.warnings), names
 
 
-def _largest_piece(mask: np.ndarray) -> np.ndarray:
-    """The largest 8-connected piece of a mask (a mask clipped by a box may fall apart)."""
+def label_regions(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The regions of a mask, labelled 1..n, and n. A region is 8-connected (pixels that
+    touch at a side or a corner), for every writer and reader of masks alike: the
+    segmenter keeps an instance's largest such piece, and a folder it wrote must read."""
     from scipy.ndimage import label
 
     lab, n = label(mask, structure=np.ones((3, 3), dtype=bool))
+    return lab, int(n)
+
+
+def largest_piece(mask: np.ndarray) -> np.ndarray:
+    """The largest region of a mask (a mask clipped by a box, or by the pixels other
+    bodies hold, may fall apart)."""
+    lab, n = label_regions(mask)
     if n <= 1:
         return mask
     return lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
@@ -339,10 +350,8 @@ def read_png_mask(path: Path) -> np.ndarray:
 
 
 def _clean(mask: np.ndarray, source: str, warnings: list[str]) -> np.ndarray:
-    """Drop specks; the largest component must hold the mask (one object per instance)."""
-    from scipy.ndimage import label
-
-    lab, n = label(mask)
+    """Drop specks; the largest region must hold the mask (one object per instance)."""
+    lab, n = label_regions(mask)
     if n <= 1:
         return mask
     sizes = np.bincount(lab.ravel())[1:]

@@ -18,7 +18,7 @@ import time
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,10 +28,17 @@ from autosweep_cad.staging import check_output_dir, staged_dir
 from recognition.masks import Box, MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
 from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from autosweep_cad.files.export import Format
+    from autosweep_cad.graph import PartGraph
+
 __all__ = [
     "build_and_write",
     "fit_mask_set",
     "model_name",
+    "photo_edges",
     "run_photo",
     "run_with_masks",
     "segmenter",
@@ -90,14 +97,56 @@ def model_name(photo: Path) -> str:
     return stem if _GRAPH_NAME.fullmatch(stem) else "model"
 
 
+#: The gray photo is blurred by this sigma (px) before its gradient is taken, as for the
+#: refinement network's contour map (:func:`recognition.vision.refine.image_maps`).
+EDGE_SIGMA_PX = 2.0
+
+
+def photo_edges(image: np.ndarray) -> np.ndarray:
+    """The edge map (H', W', 2) float32 that the modeling stage fits predicted masks'
+    sizes to: the gradient (x, y) of the photo (H, W, 3) uint8, gray and blurred by
+    :data:`EDGE_SIGMA_PX`, at the stage's working resolution
+    (:data:`recognition.modeling.stage.WORK_PX`), over the 99th percentile of its
+    magnitude. Its magnitude is the refinement network's contour map; the direction is
+    kept, because only the component across a body's outline counts
+    (:func:`recognition.modeling.sweep.edge_runs`)."""
+    import cv2
+
+    from recognition.modeling.stage import WORK_PX
+
+    h, w = image.shape[:2]
+    s = WORK_PX / max(h, w)
+    if s < 1:
+        image = cv2.resize(image, (max(8, round(w * s)), max(8, round(h * s))), interpolation=cv2.INTER_AREA)
+    gray = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY).astype(np.float32) / 255
+    smooth = cv2.GaussianBlur(gray, (0, 0), EDGE_SIGMA_PX)
+    grad = np.stack([cv2.Sobel(smooth, cv2.CV_32F, 1, 0), cv2.Sobel(smooth, cv2.CV_32F, 0, 1)], axis=-1)
+    return grad / max(float(np.percentile(np.hypot(grad[..., 0], grad[..., 1]), 99)), 1e-3)
+
+
 def fit_mask_set(
-    image: np.ndarray, mask_set: MaskSet, photo: Path, *, focal_px, fov_deg, assign=None
+    image: np.ndarray,
+    mask_set: MaskSet,
+    photo: Path,
+    *,
+    focal_px,
+    fov_deg,
+    assign=None,
+    predicted: bool = False,
+    cache=None,
 ) -> tuple[FittedParts, str | None]:
     """The modeling stage's fit (no CAD kernel needed), and where its focal came from.
     ``assign``: profile mask -> body mask pairs that override the labelling (the studio's
-    "this profile belongs to that body")."""
+    "this profile belongs to that body"). ``predicted``: the masks are the network's for
+    this photo, and the sizes are fitted to the photo's edges as well (:func:`photo_edges`;
+    given masks are the user's word for the outline and are fitted alone). ``cache``: a
+    :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's)."""
     focal, source = _focal(image, photo, focal_px, fov_deg)
-    return fit_parts(mask_set, focal_px=focal, classifier=trajectory_classifier(), assign=assign), source
+    edges = photo_edges(image) if predicted else None
+    fit = fit_parts(
+        mask_set, focal_px=focal, classifier=trajectory_classifier(), assign=assign, edges=edges, cache=cache
+    )
+    return fit, source
 
 
 def _graph(fit: FittedParts, source: str | None, photo: Path, size_mm: float) -> ModelingResult:
@@ -173,10 +222,16 @@ def build_and_write(
     seconds: dict,
     print_options=None,
     min_confidence: float | None = None,
+    formats: Iterable[Format] | None = None,
+    preview: bool = True,
 ) -> ModelingResult:
+    """Build ``result``'s graph, measure its confidence and write every file of a run
+    into ``out`` atomically. ``formats`` (None: all) and ``preview`` choose the model's
+    files; the rest (the overlay, the masks) are always written. The studio writes only
+    what its page shows and the rest later (:func:`write_remaining`)."""
     from concurrent.futures import Future, ThreadPoolExecutor
 
-    from autosweep_cad.files.export import write_into
+    from autosweep_cad.files.export import Format, write_into
     from autosweep_cad.pipeline.preview import write_preview
     from autosweep_cad.solids.build import build_what_builds
 
@@ -190,11 +245,11 @@ def build_and_write(
     # own file, so the files are those of a run in one thread, byte for byte.
     with staged_dir(out, whole=("masks",)) as stage, ThreadPoolExecutor(2) as pool:
         pictures: list[Future[Any]] = [
-            # preview.png: the model from the photo's camera and a 3/4 view
-            pool.submit(write_preview, result.graph, stage),
-            pool.submit(_write_overlay, image, result.graph, mask_set, confidences, seen, stage),
+            pool.submit(_write_overlay, image, result.graph, mask_set, confidences, seen, stage)
         ]
-        write_into(model, stage, photo=image)  # model.glb textured from the photo
+        if preview:  # preview.png: the model from the photo's camera and a 3/4 view
+            pictures.append(pool.submit(write_preview, result.graph, stage))
+        write_into(model, stage, tuple(Format) if formats is None else formats, photo=image)  # GLB textured
         write_masks(mask_set, stage / "masks")
         if scores is not None:
             # Beside masks/, not in it: masks/ stays a valid --masks folder.
@@ -210,6 +265,31 @@ def build_and_write(
     t4 = time.perf_counter()
     seconds = {**seconds, **{f"model.{k}": v for k, v in result.seconds.items()}, "build": t3 - t2, "write": t4 - t3}
     return replace(result, seconds=seconds, warnings=(*result.warnings, *thin))
+
+
+def write_remaining(graph: PartGraph, folder: Path, formats: Iterable[Format], *, preview: bool) -> None:
+    """The files of a run that :func:`build_and_write` was told to leave out, written
+    into ``folder`` later: ``graph`` (the run's final graph, confidences included) is
+    built again (the same solids: the confidence does not change them) and the files
+    land in ``folder`` only once all are written."""
+    import shutil
+    import tempfile
+
+    from autosweep_cad.files.export import write_into
+    from autosweep_cad.pipeline.preview import PREVIEW_FILENAME, write_preview
+    from autosweep_cad.solids.build import build_what_builds
+
+    model, _ = build_what_builds(graph)
+    stage = Path(tempfile.mkdtemp(prefix=".remaining-", dir=folder))
+    try:
+        names = write_into(model, stage, formats)
+        if preview:
+            write_preview(graph, stage)
+            names.append(PREVIEW_FILENAME)
+        for name in names:
+            os.replace(stage / name, folder / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def run_with_masks(
@@ -293,6 +373,9 @@ def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, 
         seg = segmenter(refine)(image) if box is None else segmenter(refine).in_box(image, box)
     except NothingFoundError as err:
         raise NothingFoundError(str(photo), err.what if box is None else f"{err.what} inside box {box}") from None
+    # The sweep's edge term (fit_mask_set(predicted=True)) is not on in photo runs yet: it is
+    # tested on generated scenes, and its effect on the recognition benchmarks and on
+    # real photos is still to be measured (issue 18).
     fit, source = fit_mask_set(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg)
     return seg.masks, seg.scores, fit, source, {"read": t1 - t0, **seg.seconds}
 

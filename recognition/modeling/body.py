@@ -107,11 +107,16 @@ def fit_body(
     k: Intrinsics,
     p_curved: float | None = None,
     options: ModelingOptions = ModelingOptions(),
+    *,
+    edges: np.ndarray | None = None,
 ) -> Fitted:
     """A body capped by a visible profile: fit the profile, the axis and the sweep.
 
     ``p_curved`` is the trajectory classifier's probability that the axis is curved
-    (None: no classifier; the skeleton's shape and the silhouette decide).
+    (None: no classifier; the skeleton's shape and the silhouette decide). ``edges``: the
+    photo's edge map (H, W) in [0, 1] at the masks' resolution, which a straight body's
+    sizes are also fitted to (:func:`recognition.modeling.sweep.edge_runs`); None: the
+    masks alone.
     """
     cyl = body.cls.is_cylinder
     prof, a, start, size0, half, box_len, box_taper = _end_face(profile, union, k, cyl, p_curved)
@@ -138,17 +143,20 @@ def fit_body(
         assert isinstance(prof, Rect3D)  # only the box fit sets a length
         swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
         return Fitted(body, kind, swept, ref_line, True, prof)
+
+    def line(e: np.ndarray | None) -> Fitted:
+        swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e)
+        return Fitted(body, kind, swept, ref_line, True, prof)
+
     if straight:
-        return Fitted(body, kind, straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof)
+        return line(edges)
     # The skeleton bends, and leaves the profile along the profile's normal. A profile
     # whose normal points at the camera (a sliver of an end face, fitted facing it)
     # cannot start a body that runs across the image; the body is modeled without it.
     radius_px = size0 * max(half or (1.0,)) * k.f / start[2]
     if np.linalg.norm(u2[1] - u2[0]) < AXIS_MIN_SHARE * radius_px:
         if not sure:
-            return Fitted(
-                body, kind, straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof
-            )
+            return line(edges)
         raise BadInputError(profile.source, "the profile's normal points at the camera, not along its body")
     # A fat straight body has a bent skeleton too (its medial axis runs across it), so
     # keep the curved reading only if it explains the mask better.
@@ -161,12 +169,12 @@ def fit_body(
     curved_fit = Fitted(body, kind, swept, ref, False, prof)
     if sure:
         return curved_fit
-    straight_fit = Fitted(
-        body, kind, straight_sweep(union, k, start, a_line, ref_line, size0, half), ref_line, True, prof
-    )
+    # The curved sweep is fitted to the mask alone, and so is the straight one it is
+    # judged against (fitted to the edges as well, it would match the mask less).
+    straight_fit = line(None)
     if silhouette_iou([curved_fit], k, union) > silhouette_iou([straight_fit], k, union):
         return curved_fit
-    return straight_fit
+    return straight_fit if edges is None else line(edges)
 
 
 def _section_ref(start: np.ndarray, a: np.ndarray, cyl: bool, prof: Circle3D | Rect3D) -> np.ndarray:
@@ -283,8 +291,13 @@ def extend_to_boundary(path2: np.ndarray, mask: np.ndarray, share: float = 0.6) 
     return np.vstack([path2, extra])
 
 
-def straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
-    """Sweep along the profile's normal, ending where the projected end cap meets the mask."""
+def straight_sweep(union, k, start, a, ref, size0, half, *, edges: np.ndarray | None = None) -> SweptAxis:
+    """Sweep along the profile's normal, ending where the projected end cap meets the mask.
+
+    ``edges``: the final sweep's sizes are also fitted to the photo's edges
+    (:func:`sweep_axis`); the length is the mask's alone, found as without them (the
+    length search jumps between factors, and a size that moves a fraction of a pixel
+    would move the end by a tenth of the length)."""
     scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
     t_exit = _line_exit(union, k, start, a, scale_len)
     axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])
@@ -305,7 +318,14 @@ def straight_sweep(union, k, start, a, ref, size0, half) -> SweptAxis:
     if half is None:
         t_end = _tuned_length(union, k, start, a, ref, size0, t_end)
     return sweep_axis(
-        np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half, inscribed_end=True
+        np.array([start, start + a * t_end]),
+        union,
+        k,
+        ref=ref,
+        size0=size0,
+        half=half,
+        inscribed_end=True,
+        edges=edges,
     )
 
 

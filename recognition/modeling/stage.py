@@ -32,6 +32,7 @@ from recognition.masks import Instance, MaskSet
 from recognition.modeling.assembly import part_names, place_by_contact, to_graph
 from recognition.modeling.attachments import NEAR_SHARE, Gaps, fit_handle, fit_leg, legs_on_common_ground
 from recognition.modeling.body import fit_body
+from recognition.modeling.fit_cache import FitCache
 from recognition.modeling.fitted import Fitted
 from recognition.modeling.focal import FOV_RANGE_DEG, estimate_focal
 from recognition.modeling.labelling import label_instances
@@ -93,11 +94,18 @@ def fit_all(
     warnings: list[str],
     curved: dict[str, float] | None = None,
     options: ModelingOptions = ModelingOptions(),
+    *,
+    edges: np.ndarray | None = None,
+    cache: FitCache | None = None,
 ) -> tuple[list[Fitted], list[list[str]]]:
     """Every body fitted in the camera frame: those with a profile first, then the
     profile-less ones (hung from a parent, or seen from the side), then placed at one
-    depth; and the sets of bodies on one axis (snapped onto it)."""
+    depth; and the sets of bodies on one axis (snapped onto it). ``edges``: the photo's
+    edge map at the masks' resolution, which the bodies with a profile are also fitted
+    to (:func:`~recognition.modeling.body.fit_body`). ``cache``: per-body fits kept from
+    earlier calls (:class:`~recognition.modeling.fit_cache.FitCache`)."""
     curved = curved or {}
+    edges_key = FitCache.edges_digest(edges) if cache is not None else None
     fitted: dict[str, Fitted] = {}
     unions: dict[str, np.ndarray] = {}
     for body in masks.bodies:
@@ -112,7 +120,16 @@ def fit_all(
             warnings.append(f"{body.name}: {len(profs)} profiles; modeled from {how} ({prof.name})")
         union = unions[body.name] = body.mask | prof.mask
         try:
-            fitted[body.name] = fit_body(body, prof, union, k, curved.get(body.name), options)
+            p_curved = curved.get(body.name)
+
+            def fit(body=body, prof=prof, union=union, p_curved=p_curved) -> Fitted:
+                return fit_body(body, prof, union, k, p_curved, options, edges=edges)
+
+            if cache is None:
+                fitted[body.name] = fit()
+            else:
+                key = cache.key(body, prof, k, p_curved, options, edges_key)
+                fitted[body.name] = cache.fitted(key, fit)
             fitted[body.name].profile_mask = prof.name
         except FIT_FAILURES as err:  # a degenerate profile: model the body without it
             warnings.append(f"{_failure(err)}; {body.name} modeled as a profile-less part")
@@ -244,6 +261,34 @@ def downsample(masks: MaskSet, px: int) -> tuple[MaskSet, float]:
     return MaskSet(w, h, inst, masks.warnings), w / masks.width
 
 
+def _edge_map(edges, width: int, height: int) -> np.ndarray:
+    """``edges`` checked: a map (h, w) of edge strengths, or (h, w, 2) of image gradients,
+    of finite numbers with the masks' aspect ratio, as float32 (strengths clipped to
+    [0, 1])."""
+    e = np.asarray(edges)
+    gradient = e.ndim == 3 and e.shape[2] == 2
+    if not (e.ndim == 2 or gradient) or min(e.shape) < 1 or not (np.issubdtype(e.dtype, np.number) or e.dtype == bool):
+        raise BadInputError(
+            "edges", f"must be an (h, w) or (h, w, 2) numeric map (got shape {e.shape}, dtype {e.dtype})"
+        )
+    if abs(e.shape[0] / e.shape[1] - height / width) > 0.01 * height / width:
+        raise BadInputError("edges", f"is {e.shape[1]}x{e.shape[0]}, not the masks' aspect ratio ({width}x{height})")
+    e = e.astype(np.float32)
+    if not np.isfinite(e).all():
+        raise BadInputError("edges", "has values that are not finite")
+    return e if gradient else np.clip(e, 0.0, 1.0)
+
+
+def _resized(edges: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The edge map at ``width`` x ``height`` (area-averaged when shrinking)."""
+    if edges.shape[:2] == (height, width):
+        return edges
+    import cv2
+
+    shrink = edges.shape[1] > width
+    return cv2.resize(edges, (width, height), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+
+
 @dataclass(frozen=True)
 class FittedParts:
     """The modeling stage up to its part graph: every part fitted in the camera frame.
@@ -271,14 +316,28 @@ def fit_parts(
     classifier=None,
     options: ModelingOptions = ModelingOptions(),
     assign: Mapping[str, str] | None = None,
+    edges: np.ndarray | None = None,
+    cache: FitCache | None = None,
 ) -> FittedParts:
     """Labelling, classification, focal length and the fit of every part (see
     :func:`model_from_masks`). ``assign``: profile mask name -> body mask name, pairs that
     override the labelling (:func:`~recognition.modeling.labelling.label_instances`; the
-    studio's "this profile belongs to that body"); None or empty: the labelling decides."""
+    studio's "this profile belongs to that body"); None or empty: the labelling decides.
+    ``edges``: the photo's edge map, at the masks' resolution or any scale of it: (h, w)
+    edge strengths in [0, 1], or (h, w, 2) image gradients whose component across the
+    outline counts (:func:`autosweep_cad.pipeline.run.photo_edges`, for masks a network
+    predicted); each frame of a straight body swept from its round profile is then sized
+    to the edges near the mask's boundary as well as to the mask
+    (:func:`~recognition.modeling.sweep.edge_runs`).
+    None: the masks alone. ``cache``: a :class:`~recognition.modeling.fit_cache.FitCache`
+    whose per-body fits are used where a body's inputs are unchanged (the studio's
+    corrections); None: every body is fitted."""
     t0 = time.perf_counter()
     full_w, full_h = masks.width, masks.height
+    edge_map = None if edges is None else _edge_map(edges, full_w, full_h)
     masks, work_scale = downsample(masks, WORK_PX)
+    if edge_map is not None:
+        edge_map = _resized(edge_map, masks.width, masks.height)
     warnings = list(masks.warnings)
     labels = label_instances(masks, assign=assign)
     for p in labels.unassigned:
@@ -294,7 +353,14 @@ def fit_parts(
     f = estimate_focal(masks, labels, cx, cy) if focal_px is None else float(focal_px) * work_scale
     t2 = time.perf_counter()
     fitted, coaxial = fit_all(
-        masks, labels, Intrinsics.square(f, masks.width, masks.height, cx, cy), warnings, curved, options
+        masks,
+        labels,
+        Intrinsics.square(f, masks.width, masks.height, cx, cy),
+        warnings,
+        curved,
+        options,
+        edges=edge_map,
+        cache=cache,
     )
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
@@ -349,6 +415,7 @@ def model_from_masks(
     name: str = "model",
     classifier=None,
     options: ModelingOptions = ModelingOptions(),
+    edges: np.ndarray | None = None,
 ) -> ModelingResult:
     """The modeling stage: validated masks in, a validated part graph out.
 
@@ -356,6 +423,7 @@ def model_from_masks(
     (:class:`recognition.vision.trajectory_class.TrajectoryClassifier`, or anything with its
     ``p_curved(body, profiles)``); None leaves the choice to the geometry. ``options``
     turns sub-steps off (:class:`recognition.modeling.options.ModelingOptions`).
+    ``edges``: the photo's edge map, which the sizes are also fitted to (:func:`fit_parts`).
     """
-    fit = fit_parts(masks, focal_px=focal_px, classifier=classifier, options=options)
+    fit = fit_parts(masks, focal_px=focal_px, classifier=classifier, options=options, edges=edges)
     return graph_from_fit(fit, size_mm=size_mm, name=name)

@@ -3,9 +3,11 @@
 Frames are placed uniformly along the lifted 3D axis. For each frame the cross-section
 (circle or rectangle, perpendicular to the axis) is projected, and its size is the one
 whose projected extent across the projected axis matches the mask's extent on the same
-line. Near the far end the body's outline is the end cap's arc, not the sides; there the
-size follows the side frames' trend, kept inside the mask, and the end itself is placed
-where the projected end cap reaches the mask's end. Sizes are then Laplacian-smoothed.
+line. Given the photo's edge map, the ends of that run are first moved towards the
+edges near them (:func:`edge_runs`, the paper's edge term). Near the far end the body's
+outline is the end cap's arc, not the sides; there the size follows the side frames'
+trend, kept inside the mask, and the end itself is placed where the projected end cap
+reaches the mask's end. Sizes are then Laplacian-smoothed.
 """
 
 from __future__ import annotations
@@ -18,7 +20,15 @@ import numpy as np
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph.camera import Intrinsics
 
-__all__ = ["FRAMES", "SweptAxis", "laplacian_smooth", "mask_run", "section_points", "sweep_axis"]
+__all__ = [
+    "FRAMES",
+    "SweptAxis",
+    "edge_runs",
+    "laplacian_smooth",
+    "mask_run",
+    "section_points",
+    "sweep_axis",
+]
 
 FRAMES = 40
 SMOOTH_ITERATIONS = 3
@@ -99,6 +109,123 @@ def mask_runs(
     return neg, pos
 
 
+#: The image-edge term (paper §5.4). Along each frame's line across the projected axis,
+#: each end of the mask's run looks for the photo's edge within this many pixels of it,
+#: outwards (a mask that stops short) or inwards (one that bleeds over the background) ...
+EDGE_BAND_PX = 4.0
+#: ... inwards at most this share of the run's half-width, so that a side never reaches
+#: an edge in the body's middle (a label's print, a highlight) ...
+EDGE_BAND_SHARE = 0.3
+#: ... on the line sampled every this many pixels.
+EDGE_STEP_PX = 0.25
+#: An edge map's local maximum counts as an edge from this response on (the map is in
+#: [0, 1]), and weighs in full from EDGE_FULL on.
+EDGE_MIN = 0.15
+EDGE_FULL = 0.5
+#: Of several edges in the band, the one with the highest response times
+#: ``1 - EDGE_NEAR (d / EDGE_BAND_PX)²`` wins (``d``: its distance from the mask's end).
+EDGE_NEAR = 0.5
+#: An edge on the other side of the mask's end, or at the end itself, scoring at least
+#: this share of the best one's makes the evidence ambiguous, and the end stays: a drawn
+#: outline's two flanks (the gradient peaks either side of the line, the mask's end
+#: between them), or an outline that the mask follows and a print's stripe inside it.
+EDGE_AMBIGUOUS = 0.6
+#: Each end is placed where ``(x - end)² + w (x - edge)²`` is least: ``w`` is EDGE_WEIGHT
+#: for a full-strength edge, down to 0 at EDGE_MIN. The mask's term is the prior that,
+#: with the band, keeps the size from collapsing onto the nearest texture edge.
+EDGE_WEIGHT = 9.0
+#: An edge nearer the mask's end than this (px) moves nothing, and confirms the end: an
+#: exact mask's end is within half a pixel of the outline, and the edge map's peak within
+#: a few tenths of a pixel of it either way (blur, shading, JPEG) ...
+EDGE_DEAD_PX = 1.0
+#: ... and each end's move is the median over this many frames around it (a mask's error
+#: runs along the body; a texture edge or a background stripe that the band reaches at
+#: a few frames does not).
+EDGE_ALONG_FRAMES = 21
+
+
+def edge_runs(
+    edges: np.ndarray, origins: np.ndarray, directions: np.ndarray, neg: np.ndarray, pos: np.ndarray, along: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mask's runs (:func:`mask_runs`: ``neg``, ``pos`` (m,) along ``directions``
+    (m, 2) from ``origins`` (m, 2)) moved towards the strongest edge of ``edges`` near
+    each of their ends (the constants above say how near, how far and how sure); an end
+    with no edge near stays, and so does a line with no run (NaN). ``edges``: (H, W) edge
+    strengths in [0, 1], or (H, W, 2) image gradients (x, y) of which the component along
+    the line counts (an outline crosses the line; the stripes of a print that run across
+    a body lie along it, and count for nothing).
+    ``along``: the lines are consecutive frames, and each end's move is the median of
+    the moves over this many of them."""
+    from scipy.ndimage import map_coordinates
+
+    neg, pos = neg.astype(float).copy(), pos.astype(float).copy()
+    ok = np.isfinite(neg) & np.isfinite(pos)
+    if not ok.any():
+        return neg, pos
+    o, d = origins[ok], directions[ok]
+    reach_in = np.minimum(EDGE_BAND_PX, EDGE_BAND_SHARE * 0.5 * (pos[ok] - neg[ok]))
+    t = np.arange(-EDGE_BAND_PX, EDGE_BAND_PX + 1e-9, EDGE_STEP_PX)  # offsets outwards
+    near = 1.0 - EDGE_NEAR * (t / EDGE_BAND_PX) ** 2
+
+    def sample(s: np.ndarray) -> np.ndarray:
+        """The edge response at distances ``s`` (rows, k) along each line: the map's
+        strength, or a gradient's component along the line. Pixel centres at +0.5, as
+        the masks are read (mask_runs floors)."""
+        pts = o[:, None, :] + s[..., None] * d[:, None, :]
+        at = [pts[..., 1].ravel() - 0.5, pts[..., 0].ravel() - 0.5]
+        if edges.ndim == 2:
+            return map_coordinates(edges, at, order=1, mode="constant", cval=0.0).reshape(s.shape)
+        gx, gy = (map_coordinates(edges[..., c], at, order=1, mode="constant", cval=0.0) for c in (0, 1))
+        dx, dy = (np.broadcast_to(d[:, None, c], s.shape).ravel() for c in (0, 1))
+        return np.minimum(np.abs(gx * dx + gy * dy), 1.0).reshape(s.shape)
+
+    rows = np.arange(len(o))
+    for ends, sign in ((neg, -1.0), (pos, 1.0)):
+        b = ends[ok]
+        r = sample(b[:, None] + sign * t[None, :])
+        left, mid, right = r[:, :-2], r[:, 1:-1], r[:, 2:]
+        peak = np.zeros(r.shape, dtype=bool)
+        peak[:, 1:-1] = (mid >= left) & (mid >= right) & (mid > np.minimum(left, right))
+        peak &= (r >= EDGE_MIN) & (t[None, :] >= -reach_in[:, None])
+        score = np.where(peak, r * near[None, :], -np.inf)
+        j = np.argmax(score, axis=1)
+        # The edges found inwards, at the mask's end (within EDGE_DEAD_PX) and outwards:
+        # the best one moves the end only if it is not at the end, and if neither other
+        # zone has one alike (a drawn line's two flanks; a print's stripe inside an
+        # outline that the mask already follows).
+        zone = np.where(t <= -EDGE_DEAD_PX, 0, np.where(t < EDGE_DEAD_PX, 1, 2))
+        found = np.isfinite(score[rows, j]) & (zone[j] != 1)
+        for z in range(3):
+            rival = np.where(zone[None, :] == z, score, -np.inf).max(axis=1)
+            found &= (zone[j] == z) | ~(rival >= EDGE_AMBIGUOUS * score[rows, j])
+        # The peak to a fraction of a pixel: a parabola through the map 1 px either side
+        # (the bilinear map is flat between two equal pixels, and peaks only at pixels).
+        tj = t[j][:, None] + np.array([-1.0, 0.0, 1.0])[None, :]
+        rl, rj, rr = sample(b[:, None] + sign * tj).T
+        curv = rl - 2 * rj + rr
+        safe = np.where(curv < -1e-12, curv, -1.0)
+        offset = t[j] + np.where(curv < -1e-12, np.clip(0.5 * (rl - rr) / safe, -0.5, 0.5), 0.0)
+        weight = EDGE_WEIGHT * np.clip((r[rows, j] - EDGE_MIN) / (EDGE_FULL - EDGE_MIN), 0.0, 1.0)
+        move = np.where(found & (np.abs(offset) >= EDGE_DEAD_PX), offset * weight / (1.0 + weight), 0.0)
+        if along > 1:
+            move = _running_median(move, along)
+        ends[ok] = b + sign * move
+    return neg, pos
+
+
+def _running_median(values: np.ndarray, window: int) -> np.ndarray:
+    """Each value replaced by the median of the ``window`` values around it. The window
+    shrinks at the ends (padding with the end's own value would hand a stray end the
+    majority), and of two middle values the one nearer 0 is taken: no move, where unsure."""
+    h = window // 2
+    out = np.empty_like(values)
+    for i in range(len(values)):
+        w = np.sort(values[max(0, i - h) : i + h + 1])
+        lo, hi = w[(len(w) - 1) // 2], w[len(w) // 2]
+        out[i] = lo if abs(lo) <= abs(hi) else hi
+    return out
+
+
 def _across(c2: np.ndarray, before: np.ndarray, after: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit image directions across the projected axis at frames between ``before`` and
     ``after`` (indices into ``c2``), and the length of the chord they were taken from."""
@@ -144,6 +271,7 @@ def sweep_axis(
     hold_end: bool = True,
     inscribed_end: bool = False,
     recentre: np.ndarray | None = None,
+    edges: np.ndarray | None = None,
 ) -> SweptAxis:
     """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
 
@@ -155,6 +283,10 @@ def sweep_axis(
     ``recentre``: the normal of the plane the axis lies in; the frame centres are then
     moved in it to the middle of the mask across the axis and smoothed, iterated with the
     sizes (:func:`recentred`).
+    ``edges``: the photo's edge map at the mask's resolution (:func:`edge_runs`); each
+    frame's run across the axis is then moved towards the edges near its ends
+    (:func:`edge_runs`) before the size is fitted to it; the first frame stays the
+    profile's. None: the mask alone.
     """
     from recognition.modeling.axis import resample
 
@@ -173,6 +305,8 @@ def sweep_axis(
     idx = np.arange(frames)
     across, d2n = _across(c2, np.maximum(idx - 1, 0), np.minimum(idx + 1, frames - 1))
     neg, pos = mask_runs(mask, c2, across)
+    if edges is not None:
+        neg, pos = edge_runs(edges, c2, across, neg, pos, along=EDGE_ALONG_FRAMES)
     width = pos - neg
     unit = section_outlines(pts, tang, ref, half)
     lo, hi = _span(k, unit, c2, across)

@@ -629,3 +629,19 @@ def test_a_curved_axis_is_recentred_in_its_mask(tmp_path, seed):
 
     (iou, err), (iou_plain, err_plain) = fit(), fit(ModelingOptions(recentre=False))
     assert iou >= 0.9 and iou >= iou_plain + 0.015 and err <= 1.01 * err_plain
+
+
+def test_a_mask_whose_pieces_touch_at_a_corner_is_one_region(tmp_path):
+    """Regions are 8-connected for every writer and reader of masks: the segmenter keeps
+    an instance's largest 8-connected piece, so a folder `run` wrote reads back (two
+    squares meeting at one corner were two regions to the reader before, and refused)."""
+    from recognition.masks import largest_piece
+
+    mask = np.zeros((200, 320), dtype=bool)
+    mask[40:80, 40:80] = True
+    mask[80:120, 80:120] = True  # touches the first at the corner (79, 79)-(80, 80) only
+    folder = tmp_path / "m"
+    folder.mkdir()
+    Image.fromarray(mask.astype(np.uint8) * 255).save(folder / "cylinder_body_0.png")
+    (read,) = read_masks(folder).instances
+    assert (read.mask == mask).all() and (largest_piece(mask) == mask).all()

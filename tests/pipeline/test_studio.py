@@ -53,10 +53,14 @@ def test_the_first_version_is_what_run_with_masks_writes(studio, tmp_path):
 
     run_with_masks(MUG, MUG_MASKS, tmp_path / "run")
     v = studio.current
+    shown = {p.name for p in v.folder.iterdir() if p.is_file()}
+    assert shown == {"model.glb", "parts.json", "overlay.png"}  # what the page shows; the rest when asked
+    assert studio.complete(v) == v.folder
     assert {p.name for p in v.folder.iterdir() if p.is_file()} == {
         p.name for p in (tmp_path / "run").iterdir() if p.is_file()
     }
-    assert (v.folder / "parts.json").read_text() == (tmp_path / "run" / "parts.json").read_text()
+    for name in ("parts.json", "model.stl", "model.glb", "overlay.png", "preview.png", "model_build123d.py"):
+        assert (v.folder / name).read_bytes() == (tmp_path / "run" / name).read_bytes(), name
     assert v.result.graph.names == ("body_0", "handle_0")
 
 
@@ -226,3 +230,27 @@ def test_the_studio_command_refuses_what_it_cannot_open(tmp_path, capsys):
     bad.write_bytes(np.zeros(10, np.uint8).tobytes())
     assert main(["studio", str(bad), "--no-browser", "-o", str(tmp_path / "o")]) == ExitCode.BAD_INPUT
     assert "not a readable image" in capsys.readouterr().err
+
+
+def test_a_part_found_across_another_is_added_as_its_larger_piece(studio):
+    """A part found in a box loses the pixels other bodies claim, which can cut it in two
+    (here a bar found across the mug's body): the mask added is its larger piece, one
+    region, as a saved folder must hold it to reopen."""
+    from autosweep_cad.pipeline.studio.corrections import added
+    from recognition.masks import Instance, MaskSet
+
+    work = studio.current.work
+    body = max(work.masks.bodies, key=lambda i: i.area).mask
+    ys, xs = np.nonzero(body)
+    bar = np.zeros_like(body)
+    row, x0, x1 = int(ys.min()) + 20, int(xs.min()), int(xs.max())  # above the handle
+    bar[row - 10 : row + 11, :x0] = True  # a wide piece out to the left,
+    bar[row - 2 : row + 3, x0 : x1 + 1] = True  # a thin line across the body,
+    bar[row - 10 : row + 11, x1 + 1 : x1 + 21] = True  # a small piece out to the right
+    found = MaskSet(work.masks.width, work.masks.height, (Instance(MaskClass.CYLINDER_BODY, 0, bar, "test"),))
+    masks, _, (name,) = added(work.masks, work.scores, found, None, where="box")
+    from scipy.ndimage import label
+
+    new = next(i for i in masks.instances if i.name == name)
+    assert label(new.mask)[1] == 1
+    assert new.mask[row, x0 - 20] and not new.mask[row, x1 + 10]  # the larger piece, on the left

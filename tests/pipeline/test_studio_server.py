@@ -228,3 +228,30 @@ def test_the_host_names_answered_are_loopback_and_the_one_given():
     assert allowed_hosts("127.0.0.1", 8000) == {"127.0.0.1:8000", "localhost:8000", "[::1]:8000"}
     assert allowed_hosts("192.0.2.7", 8000) == {"192.0.2.7:8000", "127.0.0.1:8000", "localhost:8000", "[::1]:8000"}
     assert "[2001:db8::1]:8000" in allowed_hosts("2001:db8::1", 8000)
+
+
+def test_the_page_is_served_after_undoing_to_the_oldest_version_kept(tmp_path, monkeypatch):
+    """The server keeps the page's view of every version the session holds: undone to
+    the oldest one kept (after older ones were dropped), the page still reads it."""
+    from autosweep_cad.pipeline.studio import session as session_module
+    from autosweep_cad.pipeline.studio.server import Guard, Studio
+    from autosweep_cad.pipeline.studio.session import Session
+    from tests.helpers import ROOT
+
+    monkeypatch.setattr(session_module, "HISTORY", 3)
+    studio = Session.open_photo(ROOT / "samples" / "mug.jpg", tmp_path / "out", masks=ROOT / "samples" / "mug_masks")
+    served = Studio(studio, Guard("t", frozenset(), "c"))
+    try:
+        served.prepare()
+        for mm in (90, 95, 100, 105):  # a dimension: no fit, the cheapest correction
+            served.act({"op": "dimension", "part": "", "measure": "height", "mm": mm})
+        assert len(studio.numbers) == 3
+        while studio.can_undo:
+            studio.undo()
+        served.prepare()
+        assert served.state()["version"] == studio.numbers[0]
+        assert served.tint()
+        assert set(served._views) <= set(studio.numbers)
+    finally:
+        served.worker.shutdown(wait=True)
+        studio.close()

@@ -97,12 +97,15 @@ def _box(session: Session, doc: dict) -> str:
     return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
 
-def _stroke_points(doc: dict, key: str, count: int | None) -> list[list[float]]:
-    """``doc[key]``: ``count`` (None: 2 to 1000) [x, y] pixel pairs, or BadInputError naming it."""
+def _stroke_points(
+    doc: dict, key: str, count: int | None, *, name: str | None = None, least: int = 2, most: int = 1000
+) -> list[list[float]]:
+    """``doc[key]``: ``count`` (None: ``least`` to ``most``) [x, y] pixel pairs, or
+    BadInputError naming the stroke (``name``, default ``key``)."""
     value = doc.get(key)
-    n = f"{count} [x, y] points" if count is not None else "2 to 1000 [x, y] points"
-    bad = BadInputError(f"{key} stroke", f"must be {n} in photo pixels")
-    if not isinstance(value, list) or not (len(value) == count if count is not None else 2 <= len(value) <= 1000):
+    n = f"{count} [x, y] points" if count is not None else f"{least} to {most} [x, y] points"
+    bad = BadInputError(f"{name or key} stroke", f"must be {n} in photo pixels")
+    if not isinstance(value, list) or not (len(value) == count if count is not None else least <= len(value) <= most):
         raise bad
     points = []
     for p in value:
@@ -128,6 +131,26 @@ def _strokes(session: Session, doc: dict) -> str:
     else:
         raise BadInputError("strokes", "kind must be cylinder or cuboid")
     session.add_strokes(strokes)
+    note = session.current.note
+    return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
+
+
+def _paint(session: Session, doc: dict) -> str:
+    from autosweep_cad.pipeline.studio.corrections import BRUSH_POINTS, BRUSH_RADIUS_PX
+
+    mask = doc.get("mask") or None
+    if mask is not None and (not isinstance(mask, str) or len(mask) > 100):
+        raise BadInputError("paint", "mask must be a mask's name, or null to paint a new mask")
+    cls = None if doc.get("cls") is None else _mask_class(doc["cls"], "paint")
+    radius = doc.get("radius")
+    if isinstance(radius, bool) or not isinstance(radius, int):
+        low, high = BRUSH_RADIUS_PX
+        raise BadInputError("brush", f"its radius must be a whole number of px from {low} to {high}")
+    erase = doc.get("erase", False)
+    if not isinstance(erase, bool):
+        raise BadInputError("paint", "erase must be true or false")
+    points = _stroke_points(doc, "points", None, name="brush", least=BRUSH_POINTS[0], most=BRUSH_POINTS[1])
+    session.paint(mask, points, radius, erase=erase, cls=cls)
     note = session.current.note
     return f"{note[0].upper()}{note[1:]}; the model has {_parts_left(session)} now.{_dropped(session)}"
 
@@ -210,6 +233,7 @@ ACTIONS: dict[str, Callable[[Session, dict], str]] = {
     "set_class": _set_class,
     "box": _box,
     "strokes": _strokes,
+    "paint": _paint,
     "dimension": _dimension,
     "assign_profile": _assign_profile,
     "edit": _edit,

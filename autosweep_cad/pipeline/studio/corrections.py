@@ -2,7 +2,10 @@
 on a model's size and on its numbers.
 
 Each takes the masks (and the segmenter's scores of them) a version was modeled from and
-returns those of the next version; nothing here fits or builds. A mask keeps its name
+returns those of the next version; nothing here fits or builds. The brush
+(:func:`brush_stroke`, :func:`brushed`) paints or erases a round brush along a stroke
+into one mask, or paints a new one; a mask stays one region, as
+:func:`recognition.masks.read_masks` reads it (so that a saved folder reopens). A mask keeps its name
 (``<class>_<k>``) from version to version, so the page's lists and an undo stay readable;
 a new or re-classed mask takes the next free number of its class. A mask the user made
 or confirmed scores 1, as given masks do in the confidence model
@@ -19,12 +22,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import replace
 from enum import Enum
+from itertools import pairwise
 
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph import PartGraph
-from recognition.masks import Instance, MaskClass, MaskSet
+from recognition.masks import SPECK_FRACTION, Instance, MaskClass, MaskSet, label_regions, largest_piece
 from recognition.modeling import ModelingResult
 
 __all__ = [
@@ -32,6 +36,8 @@ __all__ = [
     "Measure",
     "added",
     "assigned",
+    "brush_stroke",
+    "brushed",
     "checked_edit",
     "edited",
     "kept_assignments",
@@ -54,6 +60,10 @@ Assignments = tuple[tuple[str, str], ...]
 Edit = tuple[str, str]
 #: The longest edit text taken (a path and a value, or an operation and its arguments).
 MAX_EDIT = 200
+#: The brush's radius, whole px, at least and at most ...
+BRUSH_RADIUS_PX = (1, 200)
+#: ... and the points of one stroke (a click is one point).
+BRUSH_POINTS = (1, 5000)
 
 
 class Measure(str, Enum):
@@ -164,11 +174,128 @@ def _append(
     found_scores: Mapping[str, float] | None,
     found_name: str,
 ) -> str:
-    inst = Instance(cls, _free_number(instances, cls), mask, "studio")
+    inst = Instance(cls, _free_number(instances, cls), largest_piece(mask), "studio")
     instances.append(inst)
     if scores is not None:
         scores[inst.name] = 1.0 if found_scores is None else float(found_scores.get(found_name, 1.0))
     return inst.name
+
+
+def brush_stroke(points: object, radius_px: object, width: int, height: int) -> np.ndarray:
+    """(H, W) bool: what a round brush of ``radius_px`` covers along the polyline
+    ``points`` (n, 2), photo pixels (x right, y down; pixel (i, j) covers [i, i + 1) x
+    [j, j + 1)), clipped to the ``width`` x ``height`` photo: a disc at each point and a
+    line ``2 r`` px thick between consecutive ones (OpenCV's, to 1/16 px), within about
+    half a pixel of the pixels whose centres lie within ``r`` of the polyline.
+
+    BadInputError in one sentence when the radius is not a whole number in
+    :data:`BRUSH_RADIUS_PX`, the stroke has not :data:`BRUSH_POINTS` finite points, or a
+    point lies further off the photo than the radius (the brush would not touch it)."""
+    import cv2
+
+    low, high = BRUSH_RADIUS_PX
+    if isinstance(radius_px, bool) or not isinstance(radius_px, (int, np.integer)) or not low <= radius_px <= high:
+        raise BadInputError(
+            "brush", f"its radius must be a whole number of px from {low} to {high} (got {radius_px!r:.20})"
+        )
+    r = int(radius_px)
+    least, most = BRUSH_POINTS
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        pts = np.zeros((0, 3))
+    if pts.ndim != 2 or pts.shape[1] != 2 or not least <= len(pts) <= most:
+        raise BadInputError("brush stroke", f"must be {least} to {most} [x, y] points in photo pixels")
+    if not np.isfinite(pts).all():
+        raise BadInputError("brush stroke", "its points must be finite numbers")
+    off = (pts[:, 0] < -r) | (pts[:, 0] > width + r) | (pts[:, 1] < -r) | (pts[:, 1] > height + r)
+    if off.any():
+        x, y = pts[np.argmax(off)]
+        raise BadInputError(
+            "brush stroke",
+            f"point ({x:.0f}, {y:.0f}) is off the {width}x{height} photo by more than the brush's radius",
+        )
+    canvas = np.zeros((height, width), dtype=np.uint8)
+    fixed = [(int(x), int(y)) for x, y in np.rint((pts - 0.5) * 16)]  # cv2's pixel centres are whole numbers
+    for p in fixed:
+        cv2.circle(canvas, p, r * 16, 1, thickness=-1, lineType=cv2.LINE_8, shift=4)
+    for p, q in pairwise(fixed):
+        cv2.line(canvas, p, q, 1, thickness=2 * r, lineType=cv2.LINE_8, shift=4)
+    return canvas > 0
+
+
+def _one_region(mask: np.ndarray, name: str, doing: str) -> np.ndarray:
+    """``mask`` as :func:`recognition.masks.read_masks` keeps it: its specks (pieces under
+    :data:`~recognition.masks.SPECK_FRACTION` of the photo) dropped, and BadInputError
+    when two larger pieces are left (one instance is one region)."""
+    lab, n = label_regions(mask)
+    if n <= 1:
+        return mask
+    sizes = np.bincount(lab.ravel())[1:]
+    big = np.flatnonzero(sizes >= SPECK_FRACTION * mask.size) + 1
+    if len(big) > 1:
+        raise BadInputError(
+            "brush",
+            f"{doing} would leave mask {name} in {len(big)} separate pieces; a mask is one region "
+            "(paint a new mask for another part)",
+        )
+    return lab == (big[0] if len(big) else 1 + int(np.argmax(sizes)))
+
+
+def brushed(
+    masks: MaskSet, scores: Scores, name: str | None, cls: MaskClass | None, stroke: np.ndarray, *, erase: bool
+) -> tuple[MaskSet, Scores, str]:
+    """The masks with ``stroke`` ((H, W) bool, :func:`brush_stroke`) painted into the mask
+    ``name`` (``erase``: taken out of it), or, ``name`` None, painted as a new mask of
+    class ``cls`` under the next free name of its class; the mask, confirmed by the user,
+    scores 1. Returns that mask's name too.
+
+    A body mask takes only the pixels no other body claims (bodies do not overlap; a
+    profile lies over its body and takes every pixel painted). The mask is kept one
+    region as read back from a saved folder (:func:`_one_region`). BadInputError, in one
+    sentence, when the mask is unknown, ``cls`` is missing for a new mask or is not the
+    named mask's class, a new mask is erased, the erasing would leave the mask empty, or
+    nothing changes."""
+    bodies = {i.name: i.mask for i in masks.bodies}
+    if name is None:
+        if erase:
+            raise BadInputError("brush", "erasing needs a mask to erase from: choose one")
+        if cls is None:
+            raise BadInputError("brush", "a new mask needs its class (cylinder or cuboid, body or profile)")
+        inst = Instance(cls, _free_number(masks.instances, cls), np.zeros_like(stroke), "studio")
+    else:
+        inst = _find(masks, name)
+        if cls is not None and cls is not inst.cls:
+            raise BadInputError(
+                "brush",
+                f"mask {name} is a {inst.cls.value.replace('_', ' ')} mask: the class is for a new mask "
+                "(change a mask's class in its row)",
+            )
+    target = inst.name
+    if erase:
+        mask = inst.mask & ~stroke
+        if not mask.any():
+            raise BadInputError("brush", f"erasing would leave mask {target} empty; delete it instead")
+    else:
+        taken = np.zeros_like(stroke)
+        if inst.cls.is_body:
+            for other, pixels in bodies.items():
+                if other != target:
+                    taken |= pixels
+        mask = inst.mask | (stroke & ~taken)
+    doing = "erasing" if erase else "painting"
+    if not mask.any():  # a new body painted over other bodies only
+        raise BadInputError("brush", f"the stroke lies on other bodies' masks only: painting adds nothing to {target}")
+    mask = _one_region(mask, target, doing)
+    if np.array_equal(mask, inst.mask):
+        why = "the stroke misses it" if erase else "its pixels are in it already, or another body's"
+        raise BadInputError("brush", f"{doing} changes nothing in mask {target} ({why})")
+    new = Instance(inst.cls, inst.number, mask, "studio")
+    instances = tuple(new if i.name == target else i for i in masks.instances)
+    if name is None:
+        instances = (*instances, new)
+    new_scores = None if scores is None else {**scores, target: 1.0}
+    return MaskSet(masks.width, masks.height, instances, masks.warnings), new_scores, target
 
 
 def measured(graph: PartGraph, part: str | None, measure: Measure) -> float:

@@ -38,7 +38,7 @@ from autosweep_cad.errors import AutosweepError, BadInputError
 from autosweep_cad.files.export import FILENAMES
 from autosweep_cad.files.scripts import SCRIPT_FILENAMES
 from autosweep_cad.pipeline.preview import OVERLAY_FILENAME, PREVIEW_FILENAME
-from autosweep_cad.pipeline.studio.session import HISTORY, Session
+from autosweep_cad.pipeline.studio.session import Session
 
 __all__ = ["FILES", "MAX_BODY", "Running", "Studio", "allowed_hosts", "make_app", "start"]
 
@@ -117,7 +117,10 @@ class Studio:
         now = self.session.current
         if now.number not in self._views:
             self._views[now.number] = (describe(self.session, now), tint_png(now.work.masks))
-            for old in sorted(self._views)[:-HISTORY]:
+            # The views of the versions the session still holds (undo can reach them),
+            # never by number alone: after an undo the current version is an old one.
+            kept = set(self.session.numbers)
+            for old in [n for n in self._views if n not in kept]:
                 del self._views[old]
         self._shown = now.number
 
@@ -243,7 +246,11 @@ async def _file(request: web.Request) -> web.StreamResponse:
     if name not in FILES:
         return _refuse(404, "no such file")
     studio = request.app[STUDIO]
-    path = studio.session.current.folder / name
+    version = studio.session.current
+    path = version.folder / name
+    if not path.is_file():  # a file the page does not show: written when first asked for
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(studio.worker, studio.session.complete, version)
     if not path.is_file():
         return _refuse(404, "no such file in this version")
     headers = {hdrs.CONTENT_TYPE: _type(path)}

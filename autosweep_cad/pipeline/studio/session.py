@@ -3,7 +3,9 @@
 A version is what ``autosweep run PHOTO --masks M --size S`` would make of the masks M
 the user has reached: the same modeling stage, the same build and the same files,
 written by the same function as ``run`` (:func:`autosweep_cad.pipeline.run`'s
-``build_and_write``) into a private working folder, one folder per version. Undo and
+``build_and_write``) into a private working folder, one folder per version: at once the
+files the page shows, and the others (STEP, STL, 3MF, scripts, ``preview.png``) when the
+version is saved or one of them is downloaded (:meth:`Session.complete`). Undo and
 redo move between versions already built, so they cost nothing; Save copies the current
 version's files into OUT in one atomic step (:func:`autosweep_cad.staging.staged_dir`),
 with a copy of the photo and ``studio.json``, so that ``autosweep studio OUT`` reopens it.
@@ -14,9 +16,12 @@ good version stays current.
 
 What is re-fitted: a new real dimension rescales the fitted parts without fitting them
 again, and so does a number edit (one of ``autosweep edit``'s, applied by the edit
-library to the fitted graph); a deleted, re-classed or added mask, or a profile assigned
-to another body, re-fits the photo's masks (the network is not run again, except inside
-a box).
+library to the fitted graph); a deleted, re-classed, added or brushed mask, or a profile
+assigned to another body, re-fits the photo's masks (the network is not run again,
+except inside a box), and of those only the bodies whose own masks changed are fitted
+anew: the others' fits are kept by their inputs
+(:class:`~recognition.modeling.fit_cache.FitCache`), and what joins the parts (handles,
+placement by contact, coaxial stacks) is done again.
 
 A version's graph is the graph fitted to its masks (the profiles the user assigned forced
 onto their bodies) at its size, with its number edits applied in order by the edit
@@ -41,9 +46,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
+from autosweep_cad.files.export import Format
 from autosweep_cad.staging import check_output_dir, staged_dir
 from recognition.masks import Box, MaskClass, MaskSet, load_photo, read_masks
 from recognition.modeling import FittedParts, ModelingResult, graph_from_fit
+from recognition.modeling.fit_cache import FitCache
 
 if TYPE_CHECKING:
     from recognition.modeling.strokes import BoxStrokes, CylinderStrokes
@@ -58,6 +65,10 @@ STUDIO_FILE = "studio.json"
 SCHEMA = "autosweep.studio/1"
 #: Versions kept for undo; older ones are dropped with their files.
 HISTORY = 30
+#: The model's files a version is written with at once: what the page shows (the 3D
+#: view's GLB; parts.json, which the page's downloads and the scripts read). The others
+#: cost about as much again to write and wait for Save or a download (Session.complete).
+SHOWN = (Format.GLB, Format.GRAPH)
 #: A new dimension: at most this many rescales to settle the tessellation's drift ...
 SETTLE_STEPS = 8
 #: ... after which the measure must be within this share of the length asked for (an
@@ -114,6 +125,10 @@ class Session:
         self._at = -1
         self._count = 0
         self.saved: int | None = None
+        # The bodies' fits by their inputs: a correction fits again only the bodies whose
+        # masks it changed (recognition.modeling.fit_cache).
+        self._fits = FitCache()
+        self._complete: set[int] = set()  # the versions whose folders hold every file
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -163,6 +178,11 @@ class Session:
         return self._versions[self._at]
 
     @property
+    def numbers(self) -> tuple[int, ...]:
+        """The numbers of the versions held (at most :data:`HISTORY`), oldest first."""
+        return tuple(v.number for v in self._versions)
+
+    @property
     def can_undo(self) -> bool:
         return self._at > 0
 
@@ -175,7 +195,13 @@ class Session:
         from autosweep_cad.pipeline.run import fit_mask_set
 
         return fit_mask_set(
-            self.image, work.masks, self.photo, focal_px=None, fov_deg=None, assign=dict(work.assign) or None
+            self.image,
+            work.masks,
+            self.photo,
+            focal_px=None,
+            fov_deg=None,
+            assign=dict(work.assign) or None,
+            cache=self._fits,
         )
 
     def _graph(self, fit: FittedParts, work: Work, size_mm: float) -> ModelingResult:
@@ -205,7 +231,11 @@ class Session:
             result = replace(result, focal_from=focal_from)
         self._count += 1
         folder = self.workdir / f"v{self._count}"
-        result = build_and_write(self.image, work.masks, result, folder, scores=work.scores, seconds={})
+        # What the page shows now (the GLB, parts.json, the overlay, the masks); the other
+        # files when they are saved or downloaded (:meth:`complete`).
+        result = build_and_write(
+            self.image, work.masks, result, folder, scores=work.scores, seconds={}, formats=SHOWN, preview=False
+        )
         version = Version(self._count, work, fit, result, folder, note, time.perf_counter() - t0, dropped)
         for gone in self._versions[self._at + 1 :]:
             shutil.rmtree(gone.folder, ignore_errors=True)
@@ -214,6 +244,21 @@ class Session:
             shutil.rmtree(self._versions.pop(0).folder, ignore_errors=True)
         self._at = len(self._versions) - 1
         return version
+
+    def complete(self, version: Version | None = None) -> Path:
+        """``version``'s (None: the current one's) folder with every file ``autosweep run``
+        writes: a version is written with what the page shows only, and the rest (STEP,
+        STL, 3MF, the scripts, ``preview.png``) the first time it is saved or one of them
+        is asked for. Returns the folder."""
+        from autosweep_cad.files.export import Format
+        from autosweep_cad.pipeline.run import write_remaining
+
+        version = self.current if version is None else version
+        if version.number not in self._complete:
+            rest = tuple(f for f in Format if f not in SHOWN)
+            write_remaining(version.result.graph, version.folder, rest, preview=True)
+            self._complete.add(version.number)
+        return version.folder
 
     def _push_saved(self, work: Work, note: str) -> Version:
         """:meth:`_push` of what a saved folder holds; a failure names the folder."""
@@ -318,6 +363,35 @@ class Session:
         masks, scores, names = stroked(work.masks, work.scores, got.body, got.profile, got.cylinder)
         return self._refit(masks, scores, f"the strokes gave {', '.join(names)}")
 
+    def paint(
+        self,
+        mask: str | None,
+        points: Any,
+        radius_px: int,
+        *,
+        erase: bool = False,
+        cls: MaskClass | None = None,
+    ) -> Version:
+        """Paint (``erase``: erase) a round brush of ``radius_px`` along the polyline
+        ``points`` (n, 2), photo pixels, into the mask ``mask``, or, ``mask`` None, into a
+        new mask of class ``cls`` (:func:`~.corrections.brush_stroke`,
+        :func:`~.corrections.brushed`: a body takes only the pixels no other body
+        claims, a mask stays one region); the masks are fitted again as for any mask
+        correction (the number edits are dropped). Bad input (an unknown mask, a radius
+        not 1..200 px, not 1..5000 points, a point off the photo, an erasing that would
+        empty the mask, a stroke that changes nothing) raises BadInputError in one
+        sentence and leaves the session as it was."""
+        from autosweep_cad.pipeline.studio.corrections import brush_stroke, brushed
+
+        work = self.current.work
+        stroke = brush_stroke(points, radius_px, work.masks.width, work.masks.height)
+        masks, scores, name = brushed(work.masks, work.scores, mask, cls, stroke, erase=erase)
+        if erase:
+            note = f"erased part of {name}"
+        else:
+            note = f"painted {name}" if mask is not None else f"painted a new mask {name}"
+        return self._refit(masks, scores, f"{note} (brush radius {radius_px} px)")
+
     def assign_profile(self, profile: str, body: str | None) -> Version:
         """Say which body mask ``profile`` belongs to (None: the labelling chooses again);
         the masks are fitted again with that pair forced (the number edits are dropped)."""
@@ -383,6 +457,7 @@ class Session:
         """Write the current version into OUT as ``autosweep run`` does (atomically, the
         masks replaced as a set), with the photo's copy and :data:`STUDIO_FILE`."""
         now = self.current
+        self.complete(now)
         suffix = self.photo.suffix.lower()
         photo_name = "photo" + (suffix if _PHOTO_NAME.fullmatch("photo" + suffix) else "")
         doc = {

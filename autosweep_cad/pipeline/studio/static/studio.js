@@ -21,6 +21,11 @@ let drag = null; // {x0, y0, x1, y1} in photo pixels while a box is drawn
 // its rim off it; a cuboid's, three consecutive corners of its end face. The axis is
 // dragged from the end's centre along the part to its far end.
 let sweep = null;
+// The brush: whether its mode is on, the stroke while it is dragged ([[x, y], ...] in
+// photo pixels) and where the pointer is (its ring is drawn there).
+let brushing = false;
+let brush = null;
+let brushAt = null;
 
 // ------------------------------------------------------------------ talking to the server
 async function send(body) {
@@ -38,6 +43,7 @@ async function send(body) {
     }
     const s = await r.json();
     show(s, s.message, s.error);
+    return s;
   } catch (err) {
     show(state, null, `The studio did not answer (${err.message}); the last model is kept.`);
   } finally {
@@ -75,6 +81,7 @@ function show(s, message, error) {
   $('confidence').textContent = s.confidence == null ? '' : `model confidence ${s.confidence.toFixed(2)}`;
   fillParts(s);
   fillMasks(s);
+  fillBrushMasks(s);
   fillDimensionParts(s);
   fillEdit(s);
   fillWarnings(s);
@@ -94,7 +101,7 @@ function updateButtons(s) {
   $('redo').disabled = !s.can_redo;
   $('save').disabled = false;
   $('revert').disabled = !s.has_saved;
-  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #sweep-tool, #dim-apply, #edit-apply')) {
+  for (const b of document.querySelectorAll('#parts button, #masks button, #box-tool, #sweep-tool, #brush-tool, #dim-apply, #edit-apply')) {
     b.disabled = false;
   }
   for (const a of document.querySelectorAll('.downloads a')) {
@@ -267,6 +274,7 @@ function drawPhoto() {
     g.setLineDash([]);
   }
   if (sweep) drawStrokes(g);
+  if (brushing) drawBrush(g);
 }
 
 function drawStrokes(g) {
@@ -375,6 +383,7 @@ $('sweep-tool').addEventListener('click', () => {
   boxing = false;
   $('box-tool').setAttribute('aria-pressed', 'false');
   photoCanvas.classList.remove('boxing');
+  stopBrush();
   sweep = { kind: $('sweep-kind').value, points: [], axis: null };
   $('sweep-tool').setAttribute('aria-pressed', 'true');
   photoCanvas.classList.add('sweeping');
@@ -415,6 +424,7 @@ photoCanvas.addEventListener('pointerup', (e) => {
 
 $('box-tool').addEventListener('click', () => {
   if (sweep) stopSweep();
+  stopBrush();
   boxing = !boxing;
   $('box-tool').setAttribute('aria-pressed', String(boxing));
   photoCanvas.classList.toggle('boxing', boxing);
@@ -444,6 +454,161 @@ photoCanvas.addEventListener('pointerup', () => {
   send({ op: 'box', box, cls: $('box-class').value });
 });
 $('show-masks').addEventListener('change', drawPhoto);
+
+// ------------------------------------------------------------------ the brush
+// Paint (or erase) a round brush along a dragged stroke into the mask chosen, or into a
+// new mask of a class; the stroke is sent when the button is released (op paint).
+const BRUSH_MOST_POINTS = 5000;
+
+function fillBrushMasks(s) {
+  const sel = $('brush-mask');
+  const keep = sel.value;
+  sel.replaceChildren(
+    ...s.masks.map((m) => new Option(m.name, m.name)),
+    ...CLASSES.map((c) => new Option(`new ${c.replace('_', ' ')} mask`, `new:${c}`)),
+  );
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+}
+
+function brushChoice() {
+  const v = $('brush-mask').value;
+  return v.startsWith('new:') ? { mask: null, cls: v.slice(4) } : { mask: v, cls: null };
+}
+
+function brushRadius() {
+  const r = Number($('brush-radius').value);
+  return Number.isFinite(r) ? Math.round(r) : 0;
+}
+
+function brushMessage() {
+  const { mask, cls } = brushChoice();
+  const what = mask ? `mask ${mask}` : `a new ${cls.replace('_', ' ')} mask`;
+  const doing = $('brush-erase').checked ? `erase from ${mask || 'a mask (choose one)'}` : `paint ${what}`;
+  $('message').textContent = `Drag on the photo to ${doing} (radius ${brushRadius()} px); Brush again ends it.`;
+  $('message').className = '';
+}
+
+// The stroke's colour: the mask's own (a new mask's: yellow), dark when it erases.
+function brushColour() {
+  if ($('brush-erase').checked) return '#202020';
+  const { mask } = brushChoice();
+  const m = mask && state ? state.masks.find((x) => x.name === mask) : null;
+  return m ? m.colour : '#ffd400';
+}
+
+function strokePath(g, points, width) {
+  g.lineWidth = width;
+  g.beginPath();
+  g.moveTo(...points[0]);
+  for (const p of points.slice(1)) g.lineTo(...p);
+  if (points.length === 1) g.lineTo(...points[0]); // a click: a round dot
+  g.stroke();
+}
+
+function drawBrush(g) {
+  const r = Math.max(1, brushRadius());
+  g.save();
+  if (brush) {
+    // The stroke as the server draws it (corrections.brush_stroke: 2 r wide, round
+    // ends), in a white outline so that it shows over its own mask's tint.
+    g.lineCap = 'round';
+    g.lineJoin = 'round';
+    g.strokeStyle = '#ffffff';
+    strokePath(g, brush, 2 * r + 2 * Math.max(1, photoCanvas.width / 400));
+    g.globalAlpha = 0.75;
+    g.strokeStyle = brushColour();
+    strokePath(g, brush, 2 * r);
+  }
+  const at = brush ? brush[brush.length - 1] : brushAt;
+  if (at) {
+    g.globalAlpha = 1;
+    g.lineWidth = Math.max(1, photoCanvas.width / 400);
+    g.strokeStyle = '#ffffff';
+    g.beginPath();
+    g.arc(...at, r, 0, 2 * Math.PI);
+    g.stroke();
+  }
+  g.restore();
+}
+
+function stopBrush() {
+  brushing = false;
+  brush = null;
+  brushAt = null;
+  $('brush-tool').setAttribute('aria-pressed', 'false');
+  photoCanvas.classList.remove('brushing');
+  drawPhoto();
+}
+
+async function sendBrush(points) {
+  const choice = brushChoice();
+  const before = new Set(state.masks.map((m) => m.name));
+  const round = (p) => [Math.round(p[0] * 10) / 10, Math.round(p[1] * 10) / 10];
+  const s = await send({
+    op: 'paint',
+    ...choice,
+    points: points.map(round),
+    radius: brushRadius(),
+    erase: $('brush-erase').checked,
+  });
+  if (s && !s.error && choice.mask === null) {
+    // The next strokes go on painting the mask this one made.
+    const made = s.masks.find((m) => !before.has(m.name) && m.cls === choice.cls);
+    if (made) $('brush-mask').value = made.name;
+  }
+}
+
+$('brush-tool').addEventListener('click', () => {
+  if (brushing) {
+    stopBrush();
+    $('message').textContent = '';
+    return;
+  }
+  if (sweep) stopSweep();
+  boxing = false;
+  $('box-tool').setAttribute('aria-pressed', 'false');
+  photoCanvas.classList.remove('boxing');
+  brushing = true;
+  $('brush-tool').setAttribute('aria-pressed', 'true');
+  photoCanvas.classList.add('brushing');
+  brushMessage();
+});
+for (const id of ['brush-mask', 'brush-erase', 'brush-radius']) {
+  $(id).addEventListener('change', () => {
+    if (brushing) brushMessage();
+  });
+}
+photoCanvas.addEventListener('pointerdown', (e) => {
+  if (!brushing || document.body.dataset.state === 'busy') return;
+  brush = [photoPoint(e)];
+  photoCanvas.setPointerCapture(e.pointerId);
+  drawPhoto();
+});
+photoCanvas.addEventListener('pointermove', (e) => {
+  if (!brushing) return;
+  const p = photoPoint(e);
+  brushAt = p;
+  if (brush) {
+    const last = brush[brush.length - 1];
+    if (Math.hypot(p[0] - last[0], p[1] - last[1]) >= 1 && brush.length < BRUSH_MOST_POINTS) brush.push(p);
+  }
+  drawPhoto();
+});
+photoCanvas.addEventListener('pointerup', (e) => {
+  if (!brush) return;
+  const p = photoPoint(e);
+  const last = brush[brush.length - 1];
+  if (Math.hypot(p[0] - last[0], p[1] - last[1]) >= 0.5 && brush.length < BRUSH_MOST_POINTS) brush.push(p);
+  const points = brush;
+  brush = null;
+  drawPhoto();
+  sendBrush(points);
+});
+photoCanvas.addEventListener('pointerleave', () => {
+  if (!brushing || brush) return;
+  brushAt = null;
+  drawPhoto();
+});
 
 // ------------------------------------------------------------------ the 3D view
 const view = $('view3d');
