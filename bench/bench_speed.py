@@ -79,6 +79,22 @@ def resnet50():
     return nn.Sequential(*layers).eval()
 
 
+def reference():
+    """A function that runs the reference, one ResNet-50 pass on a 512x512 input, and
+    returns its seconds (bench_studio.py times the same one)."""
+    import torch
+
+    net, x = resnet50(), torch.rand(1, 3, 512, 512)
+
+    def forward() -> float:
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            net(x)
+        return time.perf_counter() - t0
+
+    return forward
+
+
 def _stages(seconds: dict) -> dict[str, float]:
     out = {"segment": 0.0, "fit": 0.0, "build": 0.0, "write": 0.0}
     for k, v in seconds.items():
@@ -95,13 +111,7 @@ def warm(rounds: int, tmp: Path) -> dict:
 
     from autosweep_cad.pipeline.run import run_photo, run_with_masks
 
-    net, x = resnet50(), torch.rand(1, 3, 512, 512)
-
-    def forward() -> float:
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            net(x)
-        return time.perf_counter() - t0
+    forward = reference()
 
     def run(fn, *args) -> dict[str, float]:
         out = tmp / "warm"

@@ -49,7 +49,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_speed import resnet50
+from bench_speed import reference
 
 PHOTO = ROOT / "samples" / "mug.jpg"
 MASKS = ROOT / "samples" / "mug_masks"
@@ -346,13 +346,7 @@ def main() -> None:
     from autosweep_cad.pipeline.studio.server import start
     from autosweep_cad.pipeline.studio.session import Session
 
-    net, x = resnet50(), torch.rand(1, 3, 512, 512)
-
-    def forward() -> float:
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            net(x)
-        return time.perf_counter() - t0
+    forward = reference()
 
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
