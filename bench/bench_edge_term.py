@@ -146,9 +146,9 @@ def real(folder: Path, kinds: list[str]) -> list[dict]:
 
 
 def summary(rows: list[dict]) -> dict:
-    """Per degradation and group (and ``all``): each mode's mean IoU and 3D error median /
-    mean over the scenes both modes fitted, and how many scenes the edges made better or
-    worse in 3D (by more than 0.05 points)."""
+    """Per degradation and group (and ``all``, the synthetic groups): each mode's mean
+    IoU and 3D error median / mean over the scenes both modes fitted, and how many scenes
+    the edges made better or worse in 3D (by more than 0.05 points)."""
     out: dict = {}
     for how in dict.fromkeys(r["degrade"] for r in rows):
         sel = [r for r in rows if r["degrade"] == how]
@@ -157,7 +157,7 @@ def summary(rows: list[dict]) -> dict:
         for g in groups:
             pairs: dict[str, dict] = {}
             for r in sel:
-                if g in ("all", r["group"]) and r["status"] == "ok":
+                if (g == r["group"] or (g == "all" and r["group"] != "real")) and r["status"] == "ok":
                     pairs.setdefault(r["scene"], {})[r["mode"]] = r
             both = [p for p in pairs.values() if len(p) == 2]
             if not both:
@@ -197,7 +197,7 @@ def main() -> None:
     if args.real.is_dir():
         rows += real(args.real, args.degrade)
     table = summary(rows)
-    out = {"set": f"autosweep synth {args.count} --seed {args.seed} --size 256", "summary": table, "rows": rows}
+    out = {"set": f"autosweep synth {args.count} --seed {args.seed} --size 256", "summary": table}
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     for how, groups in table.items():
         print(f"\n{how}:\n")

@@ -101,8 +101,8 @@ def fit_all(
     """Every body fitted in the camera frame: those with a profile first, then the
     profile-less ones (hung from a parent, or seen from the side), then placed at one
     depth; and the sets of bodies on one axis (snapped onto it). ``edges``: the photo's
-    edge map at the masks' resolution, which the bodies with a profile are also fitted
-    to (:func:`~recognition.modeling.body.fit_body`). ``cache``: per-body fits kept from
+    edge map at the masks' resolution, which the straight bodies swept from a profile are
+    also sized to (:func:`~recognition.modeling.body.fit_body`). ``cache``: per-body fits kept from
     earlier calls (:class:`~recognition.modeling.fit_cache.FitCache`)."""
     curved = curved or {}
     edges_key = FitCache.edges_digest(edges) if cache is not None else None

@@ -157,6 +157,17 @@ def test_an_end_stays_where_the_edge_is_not_its_own(why, ridges, ends):
     assert (neg[0], pos[0]) == ends, why
 
 
+def test_of_a_gradient_only_the_component_across_the_outline_counts():
+    # The same ridge at x=50 as a gradient map: pointing along the line (an outline the
+    # line crosses), it moves the end; pointing across it (a print's stripe that runs
+    # along the line), it is no edge.
+    ridge = _ridges(50.0)
+    along, across = np.stack([ridge, 0 * ridge], axis=-1), np.stack([0 * ridge, ridge], axis=-1)
+    moved = 23.0 - 3.0 * EDGE_WEIGHT / (1 + EDGE_WEIGHT)
+    assert edge_runs(along, *LINE, np.array([-20.0]), np.array([23.0]))[1][0] == pytest.approx(moved, abs=0.05)
+    assert edge_runs(across, *LINE, np.array([-20.0]), np.array([23.0]))[1][0] == 23.0
+
+
 def test_a_moves_median_along_the_frames_keeps_what_most_of_them_see():
     # Seven frames down the image at y = 2, 7, ..., 32, each ending at x=53.
     ys = np.arange(2.0, 37.0, 5.0)
