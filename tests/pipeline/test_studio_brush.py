@@ -17,6 +17,7 @@ import pytest
 
 from autosweep_cad.edit.operations import arc_length
 from autosweep_cad.errors import BadInputError
+from autosweep_cad.graph import Circle
 from autosweep_cad.pipeline.studio.actions import act
 from autosweep_cad.pipeline.studio.corrections import brush_stroke, brushed
 from autosweep_cad.pipeline.studio.session import Session
@@ -254,13 +255,18 @@ def test_a_bad_paint_request_is_one_sentence_and_the_model_stays(studio, doc, er
     assert studio.current is before
 
 
-def test_a_brush_drops_the_number_edits_and_undo_brings_them_back(studio):
-    edited = studio.edit("op", "size:body_0:radius=40")
+def test_a_brush_drops_the_number_edits_of_the_brushed_part_only_and_undo_brings_them_back(studio):
+    # The body's edit is kept (its masks are untouched), the handle's is dropped.
+    studio.edit("op", "size:body_0:radius=40")
+    edited = studio.edit("op", "scale:handle_0:1.1")
     message = act(studio, {"op": "paint", "mask": HANDLE, "points": BOTTOM_ARM, "radius": ARM_RADIUS, "erase": True})
     assert message.endswith(
         "The model's 1 number edit was dropped: a correction of the masks fits the model to them again."
     )
-    assert studio.current.work.edits == () and studio.current.dropped == edited.work.edits
+    v = studio.current
+    assert v.work.edits == (("op", "size:body_0:radius=40"),)
+    assert v.dropped == (("op", "scale:handle_0:1.1"),)
+    assert v.result.graph.part("body_0").profile == Circle(40.0)
     assert studio.undo() is edited
 
 

@@ -139,20 +139,39 @@ def test_a_bad_edit_is_the_librarys_sentence_and_the_model_stays(studio, kind, t
     assert studio.current is before
 
 
-def test_a_correction_of_the_masks_drops_the_number_edits_and_says_so(studio):
+def test_a_correction_of_the_masks_drops_the_number_edits_of_the_parts_it_changes_and_says_so(studio):
     studio.edit("op", "scale:handle_0:1.1")
     message = act(studio, {"op": "edit", "part": "body_0", "operation": "size", "args": "radius=40"})
     assert message == "Applied --op size:body_0:radius=40; the model has 2 number edits now."
     edited = studio.current
+    # The handle's masks go with it, and its edit; the body's masks stay, and its edit.
     message = act(studio, {"op": "delete_part", "part": "handle_0"})
     v = studio.current
-    assert v.work.edits == () and v.dropped == edited.work.edits
+    assert v.work.edits == (("op", "size:body_0:radius=40"),) and v.dropped == (("op", "scale:handle_0:1.1"),)
     assert message.endswith(
-        "The model's 2 number edits were dropped: a correction of the masks fits the model to them again."
+        "The model's 1 number edit was dropped: a correction of the masks fits the model to them again."
     )
-    assert v.result.graph.part("body_0").profile != Circle(40.0)  # as fitted from the masks
+    assert v.result.graph.part("body_0").profile == Circle(40.0)
     assert studio.undo() is edited  # the edits come back with their version
+    # The body's own mask deleted instead: its edit goes with it.
+    v = studio.delete_mask(BODY)
+    assert ("op", "size:body_0:radius=40") in v.dropped and ("op", "size:body_0:radius=40") not in v.work.edits
+    assert all(p.profile != Circle(40.0) for p in v.result.graph.parts)
+    assert studio.undo() is edited
     assert act(studio, {"op": "undo"}).startswith("Undid: applied --op size:body_0:radius=40")
+
+
+def test_an_edit_on_a_part_a_dropped_edit_made_is_dropped_with_it(studio):
+    # The handle's copy exists only through the duplicate edit, which the handle's
+    # deleted mask takes away: the copy's own edit cannot be kept either.
+    studio.edit("op", "duplicate:handle_0:handle_copy:0,0,10")
+    studio.edit("op", "scale:handle_copy:1.2")
+    edited = studio.edit("op", "size:body_0:radius=40")
+    v = studio.delete_mask(HANDLE)
+    assert v.work.edits == (("op", "size:body_0:radius=40"),)
+    assert v.dropped == (("op", "duplicate:handle_0:handle_copy:0,0,10"), ("op", "scale:handle_copy:1.2"))
+    assert "handle_copy" not in v.result.graph.names
+    assert studio.undo() is edited
 
 
 def test_a_new_dimension_keeps_the_number_edits(studio):
@@ -248,10 +267,12 @@ def test_an_assignment_is_kept_by_later_corrections_saved_and_reopened(studio):
     with pytest.raises(BadInputError, match=rf"^profile {PROFILE}: is already assigned to {HANDLE}$"):
         studio.assign_profile(PROFILE, HANDLE)
     edited = studio.edit("op", "scale:body_0:1.1")
-    # A mask correction keeps the pair (and drops the number edit); re-classing the
+    # A mask correction keeps the pair (and the number edit of body_0, which the pair
+    # makes of the handle's mask and the profile, both untouched); re-classing the
     # profile takes its pair with it.
+    assert edited.result.sources["body_0"] == (HANDLE, PROFILE)
     v = studio.delete_mask(BODY)
-    assert v.work.assign == ((PROFILE, HANDLE),) and v.dropped == edited.work.edits
+    assert v.work.assign == ((PROFILE, HANDLE),) and v.work.edits == edited.work.edits and v.dropped == ()
     studio.undo()
     assert studio.set_class(PROFILE, MaskClass.CUBOID_PROFILE).work.assign == ()
     studio.undo()

@@ -143,6 +143,20 @@ def test_the_files_are_the_current_versions(server, mug_studio):
     assert status == 200 and headers["Content-Type"].startswith("text/javascript") and b"three.core.js" in body
 
 
+def test_only_the_static_files_may_be_kept_and_a_kept_one_is_not_sent_again(server):
+    path = "/static/vendor/three/three.core.js"
+    status, headers, body = _ask(server, "GET", path, headers=_token(server))
+    assert status == 200 and headers["Cache-Control"] == "no-cache" and len(body) > 10**6
+    tag = headers["Etag"]
+    status, headers, body = _ask(server, "GET", path, headers={**_token(server), "If-None-Match": f'"x", {tag}'})
+    assert status == 304 and body == b"" and headers["Etag"] == tag
+    status, _, body = _ask(server, "GET", path, headers={**_token(server), "If-None-Match": '"other"'})
+    assert status == 200 and len(body) > 10**6
+    assert _ask(server, "GET", path, headers={"If-None-Match": tag})[0] == 403  # the token still needed
+    for other in ("/", "/api/state", "/photo.png", "/masks.png", "/files/model.glb"):
+        assert _ask(server, "GET", other, headers=_token(server))[1]["Cache-Control"] == "no-store", other
+
+
 @pytest.mark.parametrize(
     ("request_body", "error"),
     [

@@ -41,6 +41,7 @@ __all__ = [
     "checked_edit",
     "edited",
     "kept_assignments",
+    "kept_edits",
     "measured",
     "reclassed",
     "spelled",
@@ -387,3 +388,71 @@ def edited(result: ModelingResult, edits: Sequence[Edit]) -> ModelingResult:
             sources = {n: v for n, v in sources.items() if n in new.names}
         graph = new
     return replace(result, graph=graph, sources=sources)
+
+
+def _changed_masks(before: MaskSet, after: MaskSet) -> set[str]:
+    """The names of the masks that a correction removed, added or changed (pixels)."""
+    old = {i.name: i for i in before.instances}
+    new = {i.name: i for i in after.instances}
+    return {
+        n
+        for n in old.keys() | new.keys()
+        if n not in old or n not in new or not np.array_equal(old[n].mask, new[n].mask)
+    }
+
+
+def _named(graph: PartGraph, edit: Edit) -> set[str]:
+    """The part an edit names (``scale:body_0:1.1``, ``body_0.profile.radius=30``); none
+    for a graph-level one (``relations=[]``)."""
+    kind, text = edit
+    name = text.partition(":")[2].partition(":")[0] if kind == "op" else text.partition("=")[0].split(".")[0]
+    name = name.partition("[")[0].strip()
+    return {name} if name in graph.names else set()
+
+
+def _changed(graph: PartGraph, new: PartGraph) -> set[str]:
+    """The names of the parts that differ between ``graph`` and ``new`` (either's)."""
+    parts = {n: graph.part(n).to_dict() for n in graph.names}
+    return {n for n in new.names if parts.get(n) != new.part(n).to_dict()} | {n for n in parts if n not in new.names}
+
+
+def kept_edits(
+    before: ModelingResult, after: ModelingResult, masks_before: MaskSet, masks_after: MaskSet, edits: Sequence[Edit]
+) -> tuple[tuple[Edit, ...], tuple[Edit, ...]]:
+    """Which of ``edits`` (made on ``before``, the fitted model of ``masks_before``,
+    unedited) still hold on ``after``, the fit of the corrected masks: those whose parts
+    come from the same masks, unchanged, and that no dropped edit before them touched
+    (a rename, say). Returns (kept, dropped), each in order.
+
+    A number edit describes a fitted part, so one made on a part whose masks the
+    correction changed (or which it re-paired, or named anew) no longer means what the
+    user meant and is dropped; one on a part the correction left alone is kept, whatever
+    the correction did elsewhere (a brushed handle leaves the body's radius edit). The
+    model's overall scale may change with the correction; the edits are in the graph's
+    units and are applied again to the new fit as they were to the old."""
+    from autosweep_cad.edit import edit_graph
+
+    changed = _changed_masks(masks_before, masks_after)
+    # A part is affected when it is gone, comes from other masks now, or from a changed mask.
+    affected = {
+        name for name, src in before.sources.items() if after.sources.get(name) != src or any(m in changed for m in src)
+    } | {n for n in before.graph.names if n not in before.sources}
+    graph = before.graph
+    kept: list[Edit] = []
+    dropped: list[Edit] = []
+    for edit in edits:
+        try:
+            new = edit_graph(graph, [edit])
+        except BadInputError:
+            dropped.append(edit)
+            continue
+        if _named(graph, edit) & affected:
+            dropped.append(edit)
+            # What it changed is not there for the edits after it (a renamed part).
+            affected |= _changed(graph, new)
+        else:
+            kept.append(edit)
+        if len(new.names) == len(graph.names):  # the parts' order kept: follow renames
+            affected = {dict(zip(graph.names, new.names, strict=True)).get(n, n) for n in affected}
+        graph = new
+    return tuple(kept), tuple(dropped)

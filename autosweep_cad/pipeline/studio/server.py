@@ -155,7 +155,7 @@ class Studio:
 
 STUDIO: web.AppKey[Studio] = web.AppKey("studio", Studio)
 CSP: web.AppKey[str] = web.AppKey("csp", str)
-STATIC_FILES: web.AppKey[dict[str, Path]] = web.AppKey("static", dict)
+STATIC_FILES: web.AppKey[dict[str, StaticFile]] = web.AppKey("static", dict)
 
 
 def _refuse(status: int, text: str) -> web.Response:
@@ -167,7 +167,8 @@ def _secured(resp: web.StreamResponse, csp: str) -> web.StreamResponse:
     resp.headers["X-Content-Type-Options"] = "nosniff"
     resp.headers["Referrer-Policy"] = "no-referrer"
     resp.headers["X-Frame-Options"] = "DENY"
-    resp.headers["Cache-Control"] = "no-store"
+    # Nothing is kept by the browser, but the page's static files (see _static).
+    resp.headers.setdefault("Cache-Control", "no-store")
     return resp
 
 
@@ -218,11 +219,31 @@ async def _index(request: web.Request) -> web.StreamResponse:
     return resp
 
 
+@dataclass(frozen=True)
+class StaticFile:
+    """A static file of the page, read once at start, and its entity tag."""
+
+    body: bytes
+    content_type: str
+    etag: str
+
+    @classmethod
+    def read(cls, path: Path) -> StaticFile:
+        body = path.read_bytes()
+        return cls(body, _type(path), '"' + hashlib.sha256(body).hexdigest()[:32] + '"')
+
+
 async def _static(request: web.Request) -> web.StreamResponse:
-    path = request.app[STATIC_FILES].get(request.match_info["path"])
-    if path is None:
+    """A static file, which the browser may keep and must check again on each load
+    (``no-cache`` with its ETag): a reload then costs a 304 for each, not the 2 MB of
+    three.js sent and compiled anew. Nothing else the server sends is kept."""
+    file = request.app[STATIC_FILES].get(request.match_info["path"])
+    if file is None:
         return _refuse(404, "no such file")
-    return web.Response(body=path.read_bytes(), content_type=None, headers={hdrs.CONTENT_TYPE: _type(path)})
+    headers = {hdrs.ETAG: file.etag, hdrs.CACHE_CONTROL: "no-cache"}
+    if file.etag in (t.strip() for t in request.headers.get(hdrs.IF_NONE_MATCH, "").split(",")):
+        return web.Response(status=304, headers=headers)
+    return web.Response(body=file.body, content_type=None, headers={**headers, hdrs.CONTENT_TYPE: file.content_type})
 
 
 def _type(path: Path) -> str:
@@ -287,7 +308,9 @@ def make_app(studio: Studio) -> web.Application:
     app[STUDIO] = studio
     app[CSP] = _csp()
     app[STATIC_FILES] = {
-        p.relative_to(STATIC).as_posix(): p for p in sorted(STATIC.rglob("*")) if p.is_file() and p.name != "index.html"
+        p.relative_to(STATIC).as_posix(): StaticFile.read(p)
+        for p in sorted(STATIC.rglob("*"))
+        if p.is_file() and p.name != "index.html"
     }
     app.router.add_get("/", _index)
     app.router.add_get("/static/{path:.+}", _static)

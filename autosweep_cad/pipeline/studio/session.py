@@ -25,10 +25,10 @@ placement by contact, coaxial stacks) is done again.
 
 A version's graph is the graph fitted to its masks (the profiles the user assigned forced
 onto their bodies) at its size, with its number edits applied in order by the edit
-library's ``edit_graph``. A number edit describes the fitted model, not the masks, so a later
-correction of the masks (or of a profile's body) re-fits the masks and drops the number
-edits (:attr:`Version.dropped` lists them); a new dimension keeps them and rescales the
-model under them.
+library's ``edit_graph``. A number edit describes a fitted part, not its masks, so a later
+correction of the masks (or of a profile's body) re-fits them and drops the number edits
+on the parts whose masks it changed, keeping the others (:attr:`Version.dropped` lists
+the dropped ones); a new dimension keeps them all and rescales the model under them.
 """
 
 from __future__ import annotations
@@ -276,13 +276,34 @@ class Session:
     ) -> Version:
         """A new version from corrected masks (``assign``: the forced pairs, None: the
         current ones that still name a profile and a body), fitted again; the number
-        edits are dropped (they describe the fitted model, not the masks)."""
-        from autosweep_cad.pipeline.studio.corrections import kept_assignments
+        edits on parts whose masks the correction changed are dropped (they describe the
+        fitted part, not the masks), the others applied again
+        (:func:`~autosweep_cad.pipeline.studio.corrections.kept_edits`)."""
+        from autosweep_cad.pipeline.studio.corrections import kept_assignments, kept_edits
 
-        work = self.current.work
+        now = self.current
+        work = now.work
         pairs = kept_assignments(masks, work.assign if assign is None else assign)
         new = replace(work, masks=masks, scores=scores, assign=pairs, edits=())
-        return self._push(new, note, dropped=work.edits)
+        fit, focal_from = self._fit(new)
+        kept: tuple[tuple[str, str], ...] = ()
+        dropped = work.edits
+        if work.edits:
+            before = graph_from_fit(now.fit, size_mm=work.size_mm, name=self.name)
+            after = graph_from_fit(fit, size_mm=work.size_mm, name=self.name)
+            kept, dropped = kept_edits(before, after, work.masks, masks, work.edits)
+        if kept:
+            try:
+                return self._push(
+                    replace(new, edits=kept),
+                    note,
+                    fit=fit,
+                    focal_from=focal_from,
+                    dropped=dropped,
+                )
+            except BadInputError:
+                pass  # an edit the new fit cannot take after all (a radius now too large): drop them all
+        return self._push(new, note, fit=fit, focal_from=focal_from, dropped=work.edits)
 
     def undo(self) -> Version:
         if not self.can_undo:
