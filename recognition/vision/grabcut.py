@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
-from recognition.masks import Box
+from recognition.masks import Box, largest_piece
 
 __all__ = ["MAX_BORDER_SHARE", "MIN_AREA_SHARE", "grabcut_in_box"]
 
@@ -42,15 +42,6 @@ MIN_AREA_SHARE = 0.01
 MIN_AREA_PX = 64
 #: ... and at most this share of the box's one-pixel border is the object's.
 MAX_BORDER_SHARE = 0.25
-
-
-def _largest_region(mask: np.ndarray) -> np.ndarray:
-    import cv2
-
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 2:
-        return mask
-    return comp == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
 
 
 def _border(shape: tuple[int, int], box: Box) -> np.ndarray:
@@ -111,7 +102,7 @@ def grabcut_in_box(image: np.ndarray, box: Box, *, exclude: np.ndarray | None = 
     found[y0:y1, x0:x1] = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
     if exclude is not None:
         found &= ~exclude
-    found = _largest_region(found)
+    found = largest_piece(found)
     if found.sum() < max(MIN_AREA_PX, MIN_AREA_SHARE * box.width * box.height):
         raise NothingFoundError(where, "no object found inside the box")
     if found[_border((h, w), box)].mean() > MAX_BORDER_SHARE:

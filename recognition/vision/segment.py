@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
-from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet
+from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet, largest_piece
 
 __all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
 
@@ -260,22 +260,12 @@ def _finish(
     for c, s, m in out:
         if m.shape != (h, w):
             m = cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
-        m = _largest_region(m)
+        # One region per instance, as masks are read: a predicted instance in pieces is
+        # occluded or has stray pixels, and the modeling stage fits the main piece of both.
+        m = largest_piece(m)
         k = counters.get(c, 0)
         counters[c] = k + 1
         inst = Instance(c, k, m, "geonet")
         instances.append(inst)
         scores[inst.name] = round(float(s), 4)
     return MaskSet(width=w, height=h, instances=tuple(instances)), scores
-
-
-def _largest_region(mask: np.ndarray) -> np.ndarray:
-    """The largest 8-connected piece of a mask. The convention wants one region per
-    instance; a predicted instance in pieces is either occluded or has stray pixels, and
-    the modeling stage fits the main piece in both cases."""
-    import cv2
-
-    n, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    if n <= 2:
-        return mask
-    return comp == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
