@@ -52,7 +52,7 @@ def geonet_loss(
     cross-entropy (cuboids are the minority, and look like cylinders until their flat
     faces are learned); ``center_weight`` weighs the heat-map terms."""
     terms = {}
-    weight = torch.tensor([1.0, 1.0, cuboid_weight])
+    weight = torch.tensor([1.0, 1.0, cuboid_weight], device=batch[LAYERS[0]].device)
     for i, name in enumerate(LAYERS):
         target = batch[name]
         terms[f"loss_{name}"] = F.cross_entropy(out[name], target, weight=weight) + _dice(out[name], target)
@@ -105,7 +105,7 @@ class GeoNetJob(Job):
             x = torch.from_numpy(np.stack([np.asarray(c["image"][j]) for j in idx]).astype(np.float32) / 255).permute(
                 0, 3, 1, 2
             )
-            out = self.net(x)
+            out = {k: v.cpu() for k, v in self.net(x.to(self.device)).items()}
             for b, j in enumerate(idx):
                 pred = [(cls, m, s) for cls, m, s, _ in heads_to_instances(out, b)]
                 scores.add(

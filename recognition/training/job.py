@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 __all__ = ["TASKS", "Job", "TrainConfig", "load_config"]
 
 TASKS = ("geonet", "refine", "trajectory")
+DEVICES = ("cpu", "cuda", "auto")
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,10 @@ class TrainConfig:
     #: Stop after this many steps of the ``steps``-long schedule (0: at its end), with
     #: the checkpoint of that step: a run cut short reproduced as it was.
     stop_after: int = 0
+    #: Where the network trains: ``cpu``, ``cuda`` (GeoNet only, with a CUDA build of
+    #: torch; the pinned one is the CPU wheel), or ``auto`` (cuda where torch sees one).
+    #: The checkpoint is the same file either way (its tensors on the CPU).
+    device: str = "cpu"
 
     def check(self) -> TrainConfig:
         if self.task not in TASKS:
@@ -71,6 +76,10 @@ class TrainConfig:
             raise BadInputError("lr", f"must be within (0, 1) (got {self.lr})")
         if not 0 <= self.stop_after <= self.steps:
             raise BadInputError("stop_after", f"must be within 0..steps (got {self.stop_after})")
+        if self.device not in DEVICES:
+            raise BadInputError("device", f"must be one of {', '.join(DEVICES)} (got {self.device!r})")
+        if self.device == "cuda" and self.task != "geonet":
+            raise BadInputError("device", f"cuda trains GeoNet only; {self.task} trains on the cpu")
         if (
             not isinstance(self.train_set, (str, list))
             or not self.train_sets
@@ -101,6 +110,15 @@ class Job:
     net_cfg: Any  # the network's config dataclass (a PlainConfig)
     optimizer: torch.optim.Optimizer
     data: Any  # a torch Dataset with an ``epoch`` attribute
+    #: Where ``net`` and each batch are (:meth:`to_device`); a job's ``evaluate`` takes
+    #: its outputs back to the CPU.
+    device: str = "cpu"
+
+    def to_device(self, device: str) -> None:
+        """The network moved to ``device`` (before the first step: the optimizer holds
+        the same parameters, moved in place, and has no state yet)."""
+        self.net.to(device)
+        self.device = device
 
     def _caches(self) -> tuple[dict, dict]:
         """The packed training and validation sets (packed on first use)."""
@@ -132,13 +150,16 @@ class Job:
                 num_workers=self.cfg.workers,
                 generator=gen,
                 worker_init_fn=_one_thread,
+                pin_memory=self.device != "cpu",
+                persistent_workers=False,
             )
             epoch += 1
 
     def save(self, path: Path, provenance: dict) -> None:
         from recognition.vision.weights import save_checkpoint
 
-        save_checkpoint(path, self.FORMAT, self.net_cfg.to_dict(), self.net.state_dict(), provenance)
+        state = {k: v.detach().cpu() for k, v in self.net.state_dict().items()}
+        save_checkpoint(path, self.FORMAT, self.net_cfg.to_dict(), state, provenance)
 
 
 def _one_thread(_worker: int) -> None:

@@ -1,4 +1,5 @@
-"""``autosweep train``: train the recognition networks on `autosweep synth` data, on a CPU.
+"""``autosweep train``: train the recognition networks on `autosweep synth` data, on a CPU
+(or GeoNet on a GPU where torch sees one: the config's ``device``).
 
 One config dataclass per network, read from a TOML file (``--config``), so a run is
 reproducible from its file and seed. Every run writes into its ``out`` folder:
@@ -120,6 +121,10 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
         job.net.load_state_dict(start["state_dict"])
         provenance["init"] = start["provenance"]
 
+    device = _device(cfg.device)
+    job.to_device(device)
+    provenance["device"] = device if device == "cpu" else f"{device} ({torch.cuda.get_device_name()})"
+
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.stop_after or cfg.steps, desc=f"train {cfg.task}", unit="step", disable=not progress)
@@ -133,7 +138,7 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
         lr = cfg.lr * _schedule(step, cfg)
         for g in job.optimizer.param_groups:
             g["lr"] = lr
-        losses = job.step(batch)
+        losses = job.step(_moved(batch, device))
         for k, v in losses.items():
             sums[k] = sums.get(k, 0.0) + v
         bar.update(1)
@@ -162,6 +167,32 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
             )
     bar.close()
     return metrics
+
+
+def _device(asked: str) -> str:
+    """``cpu`` or ``cuda`` for a config's ``device`` (``auto``: cuda where torch sees one)."""
+    import torch
+
+    if asked == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if asked == "cuda" and not torch.cuda.is_available():
+        raise BadInputError("device", "cuda was asked for, but torch sees no GPU here")
+    if asked == "cuda":
+        # The convolutions' TF32 (cuDNN's default) and the matrix products' too.
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.benchmark = True  # one crop size: the fastest kernels found once
+    return asked
+
+
+def _moved(batch, device: str):
+    """A batch (tensors, or a dict, tuple or list of them) on ``device``."""
+    if device == "cpu":
+        return batch
+    if isinstance(batch, dict):
+        return {k: _moved(v, device) for k, v in batch.items()}
+    if isinstance(batch, (tuple, list)):
+        return type(batch)(_moved(v, device) for v in batch)
+    return batch.to(device, non_blocking=True)
 
 
 def plot_curves(log_path: Path, png: Path, *, title: str) -> None:
