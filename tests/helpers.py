@@ -121,3 +121,14 @@ def styled_scene(tmp_path: Path, *, style: str, family: str, size: int = 256) ->
             write_scene(cfg, index, tmp_path)
             return tmp_path / f"scene_{index:06d}"
     raise AssertionError(f"no {style} scene in 200 seeds")
+
+
+def bench_module(name: str):
+    """A benchmark script of ``bench/`` as a module (its measures shared with the tests)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

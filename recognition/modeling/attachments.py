@@ -102,6 +102,23 @@ def bridged_to(parent: Fitted, swept: SweptAxis) -> SweptAxis:
 FRONT_SHARE = 0.15
 #: Turns (degrees) of the plane through the parent's axis tried for a handle in front.
 HANDLE_TURNS_DEG = tuple(range(0, 85, 5))
+#: Turns (degrees, both ways) tried for a handle beside or behind its parent.
+SIDE_TURNS_DEG = tuple(range(-80, 81, 2))
+#: How far a handle's visible arc, lifted onto its true plane, strays from mirror symmetry
+#: about the height of its outermost point (:func:`apex_asymmetry`): the RMS on the
+#: generated mugs of seeds 0-39 whose handle is beside or behind the body (0.052).
+APEX_ASYMMETRY_SD = 0.05
+#: How far (degrees) a handle beside or behind its body is turned from the camera-facing
+#: plane: the RMS on those same mugs (24.7). The prior that keeps a weakly seen arc (low
+#: elevation, a short visible piece) near the facing plane.
+SIDE_TURN_SD_DEG = 25.0
+#: A handle hangs within its body's height: a plane that lifts part of the arc more than
+#: this share of the body's radius past the axis's ends is not taken while another keeps
+#: it within (a handle behind a mug seen from above shows its top arm over the far rim;
+#: in the facing plane that arm rises above the mug). Before that, a plane must put the
+#: arc's nearer end within :data:`BRIDGE_REACH` radii of the axis, where it can be
+#: carried into the wall, or else as near as any plane can.
+WITHIN_HEIGHT_SLACK = 0.1
 
 
 def _in_front(body: Instance, parent: Fitted) -> bool:
@@ -116,18 +133,55 @@ def _in_front(body: Instance, parent: Fitted) -> bool:
     return float((inside.astype(bool) & body.mask).sum()) >= FRONT_SHARE * float(body.mask.sum())
 
 
-def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsics) -> np.ndarray:
-    """The normal of the plane through the parent's axis that the handle lies in.
+def apex_asymmetry(pts3: np.ndarray, origin: np.ndarray, a: np.ndarray) -> float:
+    """How far the outermost point of a lifted handle ``pts3`` (n, 3) lies from halfway
+    between its two arms, along the axis ``a`` through ``origin``, over the arms' span.
 
-    Beside or behind its parent a handle is seen nearly in profile, and the plane that
-    faces the camera (``parent.ref``) is kept. One seen in front hides part of its parent,
-    and its ends, where it meets the parent, are seen inside the parent's outline: in the
-    facing plane they would lift to points inside the parent. The plane is turned about
-    the axis, towards the camera, until both ends lift onto the parent's surface (paper
-    §5.4: a profile-less part starts from its contact with the built body)."""
+    The arms are compared where both reach the same distance from the axis (the farther
+    of the two visible ends), so a body that hides more of one arm than of the other
+    does not count. A handle's arc is near mirror-symmetric about its outermost point's
+    height (0); lifted onto a plane turned off the true one, the view's elevation shears
+    it along the axis (the outermost point climbs or drops against the arms). An arc whose
+    outermost point is one of its ends has no apex: +-0.5."""
+    rel = pts3 - origin
+    z = rel @ a
+    rad = np.linalg.norm(rel - np.outer(z, a), axis=1)
+    i = int(np.argmax(rad))
+    if i in (0, len(rad) - 1):
+        return 0.5 if i == 0 else -0.5
+    level = max(rad[0], rad[-1])
+
+    def height_at(r: np.ndarray, h: np.ndarray) -> float:
+        """Where the arm ``r``, ``h`` (from its end to the apex) first reaches ``level``."""
+        j = int(np.argmax(r >= level))
+        if j == 0:
+            return float(h[0])
+        f = (level - r[j - 1]) / max(r[j] - r[j - 1], 1e-12)
+        return float(h[j - 1] + f * (h[j] - h[j - 1]))
+
+    z0, z1 = height_at(rad[: i + 1], z[: i + 1]), height_at(rad[i:][::-1], z[i:][::-1])
+    return float(np.clip((z[i] - 0.5 * (z0 + z1)) / max(abs(z1 - z0), 1e-12), -0.5, 0.5))
+
+
+def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """The normal of the plane through the parent's axis that the handle lies in (the
+    parent's symmetry: a handle of a round body lies in a plane through its axis).
+
+    One seen in front hides part of its parent, and its ends, where it meets the parent,
+    are seen inside the parent's outline: in the facing plane they would lift to points
+    inside the parent. The plane is turned about the axis, towards the camera, until both
+    ends lift onto the parent's surface (paper §5.4: a profile-less part starts from its
+    contact with the built body).
+
+    Beside or behind its parent a handle's ends are hidden where it meets the parent, and
+    what is seen of it is an arc that leaves the parent's outline and comes back. Its
+    silhouette then gives the plane: the view's elevation shears an arc lifted onto a
+    wrong plane along the axis (:func:`apex_asymmetry`), and the plane chosen is the
+    likeliest of that asymmetry and of the turn from the facing plane
+    (:data:`APEX_ASYMMETRY_SD`, :data:`SIDE_TURN_SD_DEG`)."""
     pc = parent.swept.centres
     a = pc[-1] - pc[0]
-    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12 or not _in_front(body, parent):
+    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12:
         return parent.ref
     a /= np.linalg.norm(a)
     ref = parent.ref - (parent.ref @ a) * a
@@ -135,24 +189,33 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
     side = np.cross(a, ref)
     rays = k.ray(path2)
     ray_len = np.linalg.norm(rays, axis=1)
-    best, best_cost = parent.ref, math.inf
-    for deg in HANDLE_TURNS_DEG:
-        for sign in (1.0, -1.0) if deg else (1.0,):
-            t = math.radians(sign * deg)
-            n = math.cos(t) * ref + math.sin(t) * side
-            if np.any(np.abs(rays @ n) < 1e-3 * ray_len):
-                continue
-            pts3 = onto_plane(path2, pc[0], n, k)
-            if np.any(pts3[:, 2] <= 0):
-                continue
+    front = _in_front(body, parent)
+    turns = [s * d for d in HANDLE_TURNS_DEG for s in ((1.0, -1.0) if d else (1.0,))] if front else SIDE_TURNS_DEG
+    length = float(np.linalg.norm(pc[-1] - pc[0]))
+    slack = WITHIN_HEIGHT_SLACK * float(np.max(parent.swept.sizes))
+    # (radii beyond reach, past the body's ends, cost): attached first, then within the
+    # body's height, then the likeliest.
+    best, best_key = parent.ref, (math.inf, True, math.inf)
+    for deg in turns:
+        t = math.radians(deg)
+        n = math.cos(t) * ref + math.sin(t) * side
+        if np.any(np.abs(rays @ n) < 1e-3 * ray_len):
+            continue
+        pts3 = onto_plane(path2, pc[0], n, k)
+        if np.any(pts3[:, 2] <= 0):
+            continue
+        if front:
             ends = _end_offsets(parent, pts3)
-            mid = pts3[len(pts3) // 2]
-            foot = ends[0][0]
-            if deg and mid[2] >= foot[2]:
+            if deg and pts3[len(pts3) // 2][2] >= ends[0][0][2]:
                 continue  # this turn puts the handle behind its parent
             cost = sum(((d - r) / max(r, 1e-12)) ** 2 for _, _, d, r in ends)
-            if cost < best_cost:
-                best, best_cost = n, cost
+        else:
+            cost = (apex_asymmetry(pts3, pc[0], a) / APEX_ASYMMETRY_SD) ** 2 + (deg / SIDE_TURN_SD_DEG) ** 2
+        along = (pts3 - pc[0]) @ a
+        reach = min(d / max(r, 1e-12) for _, _, d, r in _end_offsets(parent, pts3))
+        key = (max(0.0, reach - BRIDGE_REACH), bool(along.min() < -slack or along.max() > length + slack), cost)
+        if key < best_key:
+            best, best_key = n, key
     return best
 
 

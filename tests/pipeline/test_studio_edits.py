@@ -214,7 +214,7 @@ def test_edits_are_saved_and_reopened(studio):
 def test_the_same_edits_through_autosweep_edit_give_the_same_graph(studio):
     # The studio adds no edit of its own: `edit_graph` of the fitted graph is its graph.
     before = studio.current
-    edits = [("op", "taper:body_0:0.8"), ("set", "handle_0.profile.radius=4")]
+    edits = [("op", "taper:body_0:0.8"), ("set", "handle_0.profile.radius=3.8")]
     for kind, text in edits:
         studio.edit(kind, text)
     want = edit_graph(graph_from_fit(before.fit, size_mm=before.work.size_mm, name="mug").graph, edits)
