@@ -22,6 +22,7 @@ from pathlib import Path
 from autosweep_cad import __version__
 from autosweep_cad.errors import ExportError
 from autosweep_cad.graph import Circle, CurveKind, Part, PartGraph, RelationKind
+from autosweep_cad.graph.model import floor_height
 
 __all__ = ["SCRIPT_FILENAMES", "build123d_script", "cadquery_script", "write_scripts"]
 
@@ -69,33 +70,87 @@ def _part_params(part: Part) -> str:
     return "{\n" + "\n".join(lines) + "\n}"
 
 
+#: The order the relation blocks are written in: a same-floor block places its members'
+#: starts from their directions, so it comes after the blocks that set directions.
+_RELATION_ORDER = (RelationKind.COAXIAL, RelationKind.PARALLEL, RelationKind.SAME_FLOOR)
+
+
 def _relations(graph: PartGraph) -> list[str]:
-    """Coaxial members' starts and directions as expressions of their anchor's, so that
-    moving or turning the anchor in the script carries the stack."""
+    """Each relation as expressions of the parameters above it: coaxial members' starts
+    and directions from their anchor's (moving or turning the anchor carries the stack),
+    parallel members' directions from their anchor's, and same-floor members' starts
+    from one floor height (each member's lowest axis point on it)."""
     out = []
-    for r in graph.relations:
-        if r.kind is not RelationKind.COAXIAL:
-            continue
-        a = graph.part(r.parts[0])
-        a0, a1 = a.trajectory.points[0], a.trajectory.points[-1]
-        d = [q - p for p, q in zip(a0, a1)]
-        n = math.sqrt(sum(c * c for c in d))
-        d = [c / n for c in d]
-        A = a.name.upper()
-        lines = [
-            f"# Coaxial with {a.name}: {', '.join(r.parts[1:])} lie on its axis line. Their starts and",
-            f'# directions follow {A}["start"] and {A}["direction"], so editing those moves them all.',
-        ]
-        for name in r.parts[1:]:
-            m = graph.part(name)
-            m0, m1 = m.trajectory.points[0], m.trajectory.points[-1]
-            along = sum((q - p) * c for p, q, c in zip(a0, m0, d))
-            sign = "" if sum((q - p) * c for p, q, c in zip(m0, m1, d)) >= 0 else "-"
-            M = name.upper()
-            lines.append(f'{M}["direction"] = tuple({sign}c for c in {A}["direction"])')
-            lines.append(f'{M}["start"] = tuple(s + {_num(along)} * c for s, c in zip({A}["start"], {A}["direction"]))')
-        out.append("\n".join(lines))
+    floors = 0
+    for r in sorted(graph.relations, key=lambda r: _RELATION_ORDER.index(r.kind)):
+        if r.kind is RelationKind.PARALLEL:
+            out.append(_parallel_block(graph, r.parts))
+        elif r.kind is RelationKind.SAME_FLOOR:
+            out.append(_floor_block(graph, r.parts, f"FLOOR_{floors}"))
+            floors += 1
+        else:
+            out.append(_coaxial_block(graph, r.parts))
     return out
+
+
+def _direction(part: Part) -> list[float]:
+    a0, a1 = part.trajectory.points[0], part.trajectory.points[-1]
+    d = [q - p for p, q in zip(a0, a1)]
+    n = math.sqrt(sum(c * c for c in d))
+    return [c / n for c in d]
+
+
+def _parallel_block(graph: PartGraph, parts: tuple[str, ...]) -> str:
+    a = graph.part(parts[0])
+    A = a.name.upper()
+    d = _direction(a)
+    lines = [
+        f"# Parallel to {a.name}: {', '.join(parts[1:])} keep its direction, so editing",
+        f'# {A}["direction"] turns them all (each about its own start).',
+    ]
+    for name in parts[1:]:
+        sign = "" if sum(p * q for p, q in zip(d, _direction(graph.part(name)))) >= 0 else "-"
+        lines.append(f'{name.upper()}["direction"] = tuple({sign}c for c in {A}["direction"])')
+    return "\n".join(lines)
+
+
+def _floor_block(graph: PartGraph, parts: tuple[str, ...], floor: str) -> str:
+    lines = [
+        f"# Same floor: {', '.join(parts)} stand on z = {floor} (the lowest point of each",
+        f"# one's axis). Their starts' heights follow {floor}, so editing it moves them all,",
+        "# and a member made longer or turned keeps its lowest point on the floor.",
+        f"{floor} = {_num(floor_height(graph.part(parts[0])))}",
+    ]
+    for name in parts:
+        m = graph.part(name)
+        M = name.upper()
+        if m.trajectory.curve is CurveKind.LINE or len(m.trajectory.points) == 2:
+            low = f'min(0.0, {M}["length"] * {M}["direction"][2])'
+        else:
+            low = f'min(p[2] for p in {M}["spline"])'
+        lines.append(f'{M}["start"] = ({M}["start"][0], {M}["start"][1], {floor} - {low})')
+    return "\n".join(lines)
+
+
+def _coaxial_block(graph: PartGraph, parts: tuple[str, ...]) -> str:
+    """Coaxial members' starts and directions as expressions of their anchor's."""
+    a = graph.part(parts[0])
+    a0 = a.trajectory.points[0]
+    d = _direction(a)
+    A = a.name.upper()
+    lines = [
+        f"# Coaxial with {a.name}: {', '.join(parts[1:])} lie on its axis line. Their starts and",
+        f'# directions follow {A}["start"] and {A}["direction"], so editing those moves them all.',
+    ]
+    for name in parts[1:]:
+        m = graph.part(name)
+        m0, m1 = m.trajectory.points[0], m.trajectory.points[-1]
+        along = sum((q - p) * c for p, q, c in zip(a0, m0, d))
+        sign = "" if sum((q - p) * c for p, q, c in zip(m0, m1, d)) >= 0 else "-"
+        M = name.upper()
+        lines.append(f'{M}["direction"] = tuple({sign}c for c in {A}["direction"])')
+        lines.append(f'{M}["start"] = tuple(s + {_num(along)} * c for s, c in zip({A}["start"], {A}["direction"]))')
+    return "\n".join(lines)
 
 
 def _params(graph: PartGraph) -> str:

@@ -3,7 +3,8 @@
 :mod:`.model` holds the graph's data and the rules a schema states (loaded and saved as
 JSON, validated once at the boundary); :mod:`.camera` the camera that saw it;
 :mod:`.axis` a part's axis as the kernel sweeps it and the rules a sweep must keep;
-:mod:`.tube` a part's surface as a triangle mesh; :mod:`.transform` moves parts. Both
+:mod:`.tube` a part's surface as a triangle mesh; :mod:`.transform` moves parts;
+:mod:`.relations` the rules a graph's relations keep (coaxial, parallel, same floor). Both
 sides import this package; it imports neither.
 """
 

@@ -48,6 +48,7 @@ __all__ = [
     "RelationKind",
     "Trajectory",
     "TrajectoryPlane",
+    "floor_height",
     "graph_schema",
     "load_graph",
     "save_graph",
@@ -119,6 +120,13 @@ class RelationKind(str, Enum):
     #: The parts' straight axes lie on one line: the first part's (the anchor's). Edits
     #: carry the other members with the anchor and keep them on its axis line.
     COAXIAL = "coaxial"
+    #: The parts' straight axes are parallel (a table's legs). Edits keep them so: a
+    #: member may move, but not turn or bend on its own.
+    PARALLEL = "parallel"
+    #: The parts stand on one floor: the lowest point of each one's axis lies at one
+    #: height (world Z), the first part's (a table's legs, objects on one shelf). Edits
+    #: keep them on it: a member may move across the floor or change shape above it.
+    SAME_FLOOR = "same_floor"
 
 
 @dataclass(frozen=True)
@@ -130,6 +138,12 @@ class Relation:
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind.value, "parts": list(self.parts)}
+
+
+def floor_height(part: Part) -> float:
+    """Where a same-floor member stands: the lowest world Z of its axis points (a line's
+    lower end; a spline's lowest point it passes through)."""
+    return min(float(p[2]) for p in part.trajectory.points)
 
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
@@ -563,8 +577,15 @@ def _check_parent_chains(graph: PartGraph) -> None:
             node = parent_of[node]
 
 
+#: The relation kinds whose members must have a straight axis (a line to share or to be
+#: parallel to); a same-floor member may be any part.
+_STRAIGHT_RELATIONS = (RelationKind.COAXIAL, RelationKind.PARALLEL)
+
+
 def _check_relations(graph: PartGraph) -> None:
-    """Relations name existing parts, each once; coaxial parts have straight axes."""
+    """Relations name existing parts, each once; coaxial and parallel parts have straight
+    axes. Whether the geometry holds is the edits' check
+    (:func:`autosweep_cad.edit.tree.finish`), not a rule of the file."""
     names = set(graph.names)
     for i, r in enumerate(graph.relations):
         where = f"relations[{i}].parts"
@@ -573,10 +594,11 @@ def _check_relations(graph: PartGraph) -> None:
                 raise PartGraphError(where, f"no part named '{n}'")
         if len(set(r.parts)) != len(r.parts):
             raise PartGraphError(where, "a part is named twice")
-        if r.kind is RelationKind.COAXIAL:
+        if r.kind in _STRAIGHT_RELATIONS:
             for n in r.parts:
                 if graph.part(n).trajectory.curve is not CurveKind.LINE:
-                    raise PartGraphError(where, f"'{n}' is not straight, so it has no axis line to share")
+                    what = "no axis line to share" if r.kind is RelationKind.COAXIAL else "no axis to keep parallel"
+                    raise PartGraphError(where, f"'{n}' is not straight, so it has {what}")
 
 
 def _check_camera(camera: Camera, np: Any) -> None:

@@ -177,13 +177,17 @@ def to_graph(
     *,
     review: Callable[[Part], Part] | None = None,
     coaxial: tuple[tuple[str, ...], ...] = (),
+    parallel: tuple[tuple[str, ...], ...] = (),
+    same_floor: tuple[tuple[str, ...], ...] = (),
 ) -> PartGraph:
     """The fitted parts as a validated graph in the world frame (Z up: the first
     profile's outward normal; origin under the object; largest dimension ``size_mm``).
     ``coaxial`` lists sets of bodies (mask names) on one axis: each becomes a coaxial
     relation anchored at its lowest part (the base a stack stands on), less any member
-    that is no longer straight."""
-    up = _up(fitted, coaxial)
+    that is no longer straight. ``parallel`` and ``same_floor`` list sets of legs made
+    parallel and put on one floor: each becomes a relation of that kind where it holds
+    in the graph."""
+    up = _up(fitted, coaxial, same_floor)
     x = np.array([1.0, 0, 0]) - up[0] * up
     if np.linalg.norm(x) < 1e-6:
         x = np.array([0, 1.0, 0]) - up[1] * up
@@ -240,19 +244,26 @@ def to_graph(
     m[:3, :3] = basis.T
     m[:3, 3] = -basis.T @ origin_cam
     cam = Camera(width, height, k.f, k.f, k.cx, k.cy, tuple(_row4(row) for row in m))
-    return _validated_dropping(parts, cam, name, warnings, _coaxial_relations(coaxial, names_of, parts))
+    relations = _coaxial_relations(coaxial, names_of, parts) + _leg_relations(parallel, same_floor, names_of, parts)
+    return _validated_dropping(parts, cam, name, warnings, relations)
 
 
-def _up(fitted: list[Fitted], coaxial: tuple[tuple[str, ...], ...]) -> np.ndarray:
+def _up(
+    fitted: list[Fitted], coaxial: tuple[tuple[str, ...], ...], same_floor: tuple[tuple[str, ...], ...] = ()
+) -> np.ndarray:
     """The world's up in the camera frame: the first profile's outward normal (with none,
     side views only, the image's up); where parts were stacked, the stack's shared axis,
     turned to agree: it keeps the stack exactly vertical, so that moving a part up it
-    keeps the part on the axis (the longest stack's)."""
+    keeps the part on the axis (the longest stack's); else, where legs stand on one
+    floor, the floor's normal (their common axis), which puts their feet at one height
+    (the largest set's)."""
     first = next((f.profile for f in fitted if f.profile is not None), None)
     up = first.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
     up /= np.linalg.norm(up)
     fits = {f.body.name: f for f in fitted}
     stack = max((c for c in coaxial if all(b in fits for b in c)), key=len, default=None)
+    if stack is None:
+        stack = max((c for c in same_floor if all(b in fits for b in c)), key=len, default=None)
     if stack is not None:
         c = fits[stack[0]].swept.centres
         axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
@@ -273,6 +284,33 @@ def _coaxial_relations(
         if len(members) >= 2:
             members.sort(key=lambda p: min(pt[2] for pt in p.trajectory.points))
             relations.append(Relation(RelationKind.COAXIAL, tuple(p.name for p in members)))
+    return tuple(relations)
+
+
+def _leg_relations(
+    parallel: tuple[tuple[str, ...], ...],
+    same_floor: tuple[tuple[str, ...], ...],
+    names_of: dict[str, str],
+    parts: list[Part],
+) -> tuple[Relation, ...]:
+    """Each set of legs as a parallel and a same-floor relation of their parts, kept only
+    where the graph's own check passes (a floor across a stack's axis, which sets the
+    world's up first, is not a floor at one height)."""
+    from autosweep_cad.graph.relations import check_relations
+
+    by_name = {p.name: p for p in parts}
+    relations = []
+    for kind, sets in ((RelationKind.PARALLEL, parallel), (RelationKind.SAME_FLOOR, same_floor)):
+        for bodies in sets:
+            members = tuple(names_of[b] for b in bodies if b in names_of and names_of[b] in by_name)
+            if len(members) < 2:
+                continue
+            relation = Relation(kind, members)
+            try:
+                check_relations(PartGraph(parts=tuple(parts), relations=(relation,)), (), "model")
+            except PartGraphError:
+                continue
+            relations.append(relation)
     return tuple(relations)
 
 

@@ -27,6 +27,9 @@ class ModelingOptions:
     that axis, a stem hidden under it carried on to meet it, and the two snapped onto one
     line and recorded as coaxial (:mod:`recognition.modeling.relations`); off, touching
     parts are placed by their contact alone.
+    ``leg_relations``: straight legs of one parent that are nearly parallel are made
+    parallel, their feet put on one floor, and both recorded
+    (:func:`recognition.modeling.relations.legs_relations`); off, each leg keeps its own fit.
     ``recentre``: a curved axis's frames are moved to the middle of the mask across the
     axis and smoothed, iterated with the sizes (:func:`recognition.modeling.sweep.recentred`);
     off, the frames stay on the lifted skeleton.
@@ -41,6 +44,7 @@ class ModelingOptions:
     legs: bool = True
     coaxial_carry: bool = True
     coaxial: bool = True
+    leg_relations: bool = True
     recentre: bool = True
     plane_search: bool = True
     review: Callable[[Part], Part] | None = None

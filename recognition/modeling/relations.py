@@ -11,6 +11,16 @@ whose 3D axes are parallel and whose projected axes lie on one image line are in
 taken as coaxial: the one scale about the camera centre that puts one axis on the other's
 line is exact, whatever hides the contact, and a stem that ends short of the coaxial part
 above it, behind that part's mask, is carried on to meet it.
+
+Legs are the other relation one view gets wrong part by part (:func:`legs_relations`).
+Each leg is lifted from its own image line, so a table's legs, parallel in truth, come
+out a few degrees apart, and their feet, placed one by one, end at slightly different
+heights. Straight legs of one parent within :data:`PARALLEL_DEG` of their mean are
+turned to it, each about its midpoint (the turn that moves its image least); those whose
+feet then lie within :data:`FLOOR_SHARE` of one plane across that direction are carried
+on or cut back along their axes to the least-squares plane. Both are recorded
+(``parallel``, ``same_floor``) and the floor's normal becomes the world's up
+(:func:`recognition.modeling.assembly.to_graph`).
 """
 
 from __future__ import annotations
@@ -26,7 +36,19 @@ from recognition.modeling.fitted import Fitted
 from recognition.modeling.profile_fit import Rect3D
 from recognition.modeling.sweep import SweptAxis
 
-__all__ = ["COAXIAL_DEG", "Coaxial", "coaxial_clusters", "coaxial_pair", "reach_hidden", "root_of", "snap_coaxial"]
+__all__ = [
+    "COAXIAL_DEG",
+    "FLOOR_SHARE",
+    "PARALLEL_DEG",
+    "Coaxial",
+    "Legs",
+    "coaxial_clusters",
+    "coaxial_pair",
+    "legs_relations",
+    "reach_hidden",
+    "root_of",
+    "snap_coaxial",
+]
 
 #: Two straight parts are coaxial where their 3D axes are within this angle ...
 COAXIAL_DEG = 12.0
@@ -264,3 +286,96 @@ def snap_coaxial(fitted: dict[str, Fitted], cluster: list[str]) -> None:
 
 def _length(f: Fitted) -> float:
     return float(np.linalg.norm(f.swept.centres[-1] - f.swept.centres[0]))
+
+
+#: Straight legs of one parent are taken as parallel where each 3D axis is within this
+#: angle (degrees) of their length-weighted mean. Lifted each from its own image line, a
+#: table's legs come out up to 2.7 degrees off their mean on the generated tables (seeds
+#: 0-7); legs that splay on purpose are farther apart than this.
+PARALLEL_DEG = 6.0
+#: Parallel legs stand on one floor where each foot lies within this share of their
+#: median length of the median foot, measured along their common direction. On the
+#: generated tables (seeds 0-7) they lie within 4.8%: the feet are levelled across the
+#: parent's axis (:func:`recognition.modeling.attachments.legs_on_common_ground`), which
+#: is up to 4 degrees off the legs' mean; a leg meant to be shorter is farther off.
+FLOOR_SHARE = 0.08
+#: A foot is moved onto the floor only if that leaves the leg at least this share of its
+#: length (a floor behind the leg's top would turn it round).
+FLOOR_MIN_LENGTH = 0.5
+
+
+@dataclass(frozen=True)
+class Legs:
+    """Straight legs of one parent (bodies, in fitting order) made ``parallel``, and
+    those of them whose feet were put on one ``floor``; ``down`` : (3,) their common
+    direction (camera frame), from the parent to the feet."""
+
+    parallel: tuple[str, ...]
+    floor: tuple[str, ...]
+    down: np.ndarray
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(a @ b)))))
+
+
+def _mean_direction(fitted: dict[str, Fitted], names: list[str], sense: np.ndarray) -> np.ndarray:
+    """The length-weighted mean of the parts' axis directions, each turned to ``sense``
+    (a long leg's direction is the better determined)."""
+    total = np.zeros(3)
+    for n in names:
+        d = _axis(fitted[n])[1]
+        total += _length(fitted[n]) * (d if d @ sense >= 0 else -d)
+    return total / max(float(np.linalg.norm(total)), 1e-12)
+
+
+def _parallel_sets(fitted: dict[str, Fitted], stacked: set[str]) -> list[tuple[list[str], np.ndarray]]:
+    """Per parent and per side of it, the straight legs within PARALLEL_DEG of their
+    mean (the farthest dropped until the rest agree), with that mean."""
+    legs: dict[str, list[str]] = {}
+    for n, f in fitted.items():
+        if f.parent is not None and f.parent in fitted and f.straight and n not in stacked:
+            legs.setdefault(f.parent, []).append(n)
+    out = []
+    for parent, names in legs.items():
+        a = _axis(fitted[parent])[1]
+        for sense in (a, -a):
+            same = [n for n in names if float(_axis(fitted[n])[1] @ sense) > 0]
+            while len(same) >= 2:
+                mean = _mean_direction(fitted, same, sense)
+                worst = max(same, key=lambda n: _angle_deg(_axis(fitted[n])[1], mean))
+                if _angle_deg(_axis(fitted[worst])[1], mean) <= PARALLEL_DEG:
+                    out.append((same, mean))
+                    break
+                same.remove(worst)
+    return out
+
+
+def legs_relations(fitted: dict[str, Fitted], clusters: list[list[str]]) -> list[Legs]:
+    """Make parallel legs parallel and put their feet on one floor (in place); returns
+    what was done, per set of legs. A leg runs from the end it hangs from (its first
+    frame, on its parent) to its foot (its last), which alone moves to meet the floor;
+    parts on a coaxial cluster (a lamp's stem) are no legs."""
+    stacked = {n for c in clusters for n in c}
+    out = []
+    for names, down in _parallel_sets(fitted, stacked):
+        for n in names:  # each runs along ``down`` already, within PARALLEL_DEG
+            # About its midpoint: the turn that moves its image least (about its top end,
+            # the generated tables' silhouette IoU fell 0.962 -> 0.940, about the middle
+            # to 0.956); its top slides along the parent's face, to first order.
+            f = fitted[n]
+            fitted[n] = _moved(f, rotation_between(_axis(f)[1], down), f.swept.centres.mean(axis=0), np.zeros(3))
+        # The floor: the least-squares plane across ``down`` through the feet that agree.
+        heights = {n: float(fitted[n].swept.centres[-1] @ down) for n in names}
+        reach = FLOOR_SHARE * float(np.median([_length(fitted[n]) for n in names]))
+        middle = float(np.median(list(heights.values())))
+        near = [n for n in names if abs(heights[n] - middle) <= reach]
+        floor = float(np.mean([heights[n] for n in near])) if near else middle
+        length = {n: floor - float(fitted[n].swept.centres[0] @ down) for n in near}
+        on_floor = tuple(n for n in near if length[n] >= FLOOR_MIN_LENGTH * _length(fitted[n]))
+        if len(on_floor) < 2:
+            on_floor = ()
+        for n in on_floor:
+            fitted[n] = _extended(fitted[n], fitted[n].swept.centres[0] + length[n] * down)
+        out.append(Legs(tuple(names), on_floor, down))
+    return out

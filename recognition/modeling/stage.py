@@ -37,7 +37,7 @@ from recognition.modeling.fitted import Fitted
 from recognition.modeling.focal import FOV_RANGE_DEG, estimate_focal
 from recognition.modeling.labelling import label_instances
 from recognition.modeling.options import ModelingOptions
-from recognition.modeling.relations import coaxial_clusters, snap_coaxial
+from recognition.modeling.relations import coaxial_clusters, legs_relations, snap_coaxial
 from recognition.modeling.side_view import fit_box_side, fit_side_view
 
 __all__ = [
@@ -307,6 +307,10 @@ class FittedParts:
     options: ModelingOptions = ModelingOptions()
     #: Sets of bodies (mask names) whose axes were snapped onto one line.
     coaxial: tuple[tuple[str, ...], ...] = ()
+    #: Sets of legs (body mask names) made parallel, and those put on one floor
+    #: (:func:`~recognition.modeling.relations.legs_relations`).
+    parallel: tuple[tuple[str, ...], ...] = ()
+    same_floor: tuple[tuple[str, ...], ...] = ()
 
 
 def fit_parts(
@@ -364,6 +368,9 @@ def fit_parts(
     )
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
+    by_body = {f.body.name: f for f in fitted}
+    legs = legs_relations(by_body, coaxial) if options.leg_relations else []
+    fitted = list(by_body.values())
     t3 = time.perf_counter()
     seconds = {"labelling": t1 - t0, "classify": t_classify - t1, "focal": t2 - t_classify, "fit": t3 - t2}
     # The camera-frame geometry is the same at full resolution; only the intrinsics scale.
@@ -377,6 +384,8 @@ def fit_parts(
         seconds,
         options,
         tuple(tuple(c) for c in coaxial),
+        tuple(s.parallel for s in legs),
+        tuple(s.floor for s in legs if s.floor),
     )
 
 
@@ -395,6 +404,8 @@ def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: 
         warnings,
         review=fit.options.review,
         coaxial=fit.coaxial,
+        parallel=fit.parallel,
+        same_floor=fit.same_floor,
     )
     seconds = {**fit.seconds, "graph": time.perf_counter() - t0}
     names_of = part_names(list(fit.fitted))

@@ -51,8 +51,14 @@ def test_script_rebuilds_the_same_parts(tmp_path, sample, script):
         assert "build123d" not in text, "the CadQuery script must not need build123d"
     else:
         assert "cadquery" not in text, "the build123d script must not need CadQuery"
-    run_script(tmp_path, script, "out.step")
-    got = step_volumes(tmp_path / "out.step")
+    assert_builds_as_the_model(graph, tmp_path, script)
+
+
+def assert_builds_as_the_model(graph, folder, script) -> None:
+    """The script (written in ``folder``) run on its own makes the graph's parts, by name,
+    each with the volume the project's build gives it."""
+    run_script(folder, script, "out.step")
+    got = step_volumes(folder / "out.step")
     want = {bp.name: bp.solid.volume for bp in build_model(graph).parts}
     assert sorted(got) == sorted(want)
     for name, v in want.items():
