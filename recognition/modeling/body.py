@@ -139,13 +139,16 @@ def fit_body(
         a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
         ref_line = ref - (ref @ a_line) * a_line
         ref_line /= np.linalg.norm(ref_line)
-    if straight and box_len is not None:
-        assert isinstance(prof, Rect3D)  # only the box fit sets a length
-        swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
-        return Fitted(body, kind, swept, ref_line, True, prof)
 
     def line(e: np.ndarray | None) -> Fitted:
-        swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e)
+        if box_len is not None:
+            # The box fit's length (and taper), also where a bent skeleton is weighed
+            # against the line (a fat box's medial axis runs into its corners): the
+            # mask's exit along the axis is a far corner's, not the far face's.
+            assert isinstance(prof, Rect3D)  # only the box fit sets a length
+            swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
+        else:
+            swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e)
         return Fitted(body, kind, swept, ref_line, True, prof)
 
     if straight:

@@ -25,9 +25,14 @@ from recognition.synth.engine import SynthConfig, write_scene
 from tests.helpers import ROOT
 
 #: Generated scenes (512 px, no clutter), as bench/bench_strokes.py makes them (its noise
-#: seeded by the scene's seed). The modeling stage's own box fit misses many boxes by more
+#: seeded by the scene's seed). The modeling stage's own box fit misses some boxes by more
 #: than 3 % even from their true masks (the benchmark's table), so the box is one it fits.
 CAN_SEED, BOX_SEED = 502, 14
+#: Boxes whose skeleton bends (a fat box's medial axis runs into its corners), so that the
+#: modeling stage weighs a bent reading against the line: the line's length must still be
+#: the box fit's. Before it was (bench_strokes seed 500, true masks), these came out 97 %
+#: and 40 % too long: the mask's exit along the axis is a far corner's, not the far face's.
+BENT_SKELETON_BOX_SEEDS = (509, 503)
 
 
 def _bench():
@@ -82,6 +87,18 @@ def test_strokes_give_the_true_part(scenes, family, noise, tolerance):
     assert mask_iou(got.body, true_masks.bodies[0].mask) >= 0.9
     assert mask_iou(got.profile, true_masks.profiles[0].mask) >= 0.9
     assert not (got.profile & ~got.body).any()
+
+
+@pytest.mark.parametrize("seed", BENT_SKELETON_BOX_SEEDS)
+def test_box_with_a_bent_skeleton_keeps_the_box_fits_length(tmp_path, seed):
+    write_scene(SynthConfig(count=1, seed=seed, size=512, families=("box",), clutter=False), 0, tmp_path)
+    scene = tmp_path / "scene_000000"
+    truth = load_graph(scene / "parts.json")
+    graph = model_from_masks(read_masks(scene / "masks"), focal_px=BENCH._camera(truth).fx).graph
+    assert graph.parts[0].trajectory.curve.value == "line"
+    want, have = BENCH.measures(truth), BENCH.measures(graph)
+    for key in want:  # the benchmark's tolerance, scale-free (over the visible end's depth)
+        assert have[key] == pytest.approx(want[key], rel=BENCH.TOLERANCE), key
 
 
 def test_edges_snap_a_stroked_ellipse_back(scenes):
