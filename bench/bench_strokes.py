@@ -8,7 +8,8 @@ make (the true end circle's or end face's image through the true camera: the ell
 major axis and a point on its rim, or three corners of the face, and the axis from the
 end's centre to the far end's), moves every stroke point by a seeded uniform
 ``±noise`` px, and models the masks the strokes give (``model_from_masks``, the true
-focal length given). A part passes when its radius (box: width and height) and its
+focal length given, and the snapped far end of the axis as the body's end, as the studio
+passes it: ``ends``). A part passes when its radius (box: width and height) and its
 length are within 3 % of the truth, scale-free: each over the distance from the camera
 to the visible end's centre. The modeling stage on the scene's true masks is scored the
 same way beside it. Prints a Markdown table and writes bench/results/strokes.json.
@@ -160,7 +161,9 @@ def one_scene(family: str, seed: int, noise: float, tmp: Path) -> dict:
             image.shape[0],
             (Instance(cls_body, 0, got.body, "strokes"), Instance(cls_prof, 0, got.profile, "strokes")),
         )
-        row["strokes"] = _score(model_from_masks(masks, focal_px=_camera(truth).fx).graph, truth)
+        # As the studio does: the stroked body's far end, snapped, gives its length.
+        ends = {masks.bodies[0].name: got.far_end}
+        row["strokes"] = _score(model_from_masks(masks, focal_px=_camera(truth).fx, ends=ends).graph, truth)
         true_masks = read_masks(scene / "masks")
         row["strokes"]["body_iou"] = round(mask_iou(got.body, true_masks.bodies[0].mask), 4)
         if true_masks.profiles:  # (a box seen edge-on to its top has no profile mask)

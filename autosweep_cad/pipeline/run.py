@@ -134,17 +134,26 @@ def fit_mask_set(
     assign=None,
     predicted: bool = False,
     cache=None,
+    ends=None,
 ) -> tuple[FittedParts, str | None]:
     """The modeling stage's fit (no CAD kernel needed), and where its focal came from.
     ``assign``: profile mask -> body mask pairs that override the labelling (the studio's
     "this profile belongs to that body"). ``predicted``: the masks are the network's for
     this photo, and the sizes are fitted to the photo's edges as well (:func:`photo_edges`;
     given masks are the user's word for the outline and are fitted alone). ``cache``: a
-    :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's)."""
+    :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's).
+    ``ends``: body mask -> the pixel where its axis ends (the studio's stroked parts;
+    ``fit_parts(ends=...)``)."""
     focal, source = _focal(image, photo, focal_px, fov_deg)
     edges = photo_edges(image) if predicted else None
     fit = fit_parts(
-        mask_set, focal_px=focal, classifier=trajectory_classifier(), assign=assign, edges=edges, cache=cache
+        mask_set,
+        focal_px=focal,
+        classifier=trajectory_classifier(),
+        assign=assign,
+        edges=edges,
+        cache=cache,
+        ends=ends,
     )
     return fit, source
 

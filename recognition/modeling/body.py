@@ -109,6 +109,7 @@ def fit_body(
     options: ModelingOptions = ModelingOptions(),
     *,
     edges: np.ndarray | None = None,
+    end: tuple[float, float] | None = None,
 ) -> Fitted:
     """A body capped by a visible profile: fit the profile, the axis and the sweep.
 
@@ -116,7 +117,10 @@ def fit_body(
     (None: no classifier; the skeleton's shape and the silhouette decide). ``edges``: the
     photo's edge map (H, W) in [0, 1] at the masks' resolution, which a straight body's
     sizes are also fitted to (:func:`recognition.modeling.sweep.edge_runs`); None: the
-    masks alone.
+    masks alone. ``end``: the pixel (x, y), at the masks' resolution, where the body's
+    axis ends in the image (the 3-Sweep axis stroke's snapped end); a straight cylinder's
+    length then follows from it (:func:`length_to_pixel`) instead of from the mask's
+    outline and the silhouette search (a box keeps its box fit's). None: the masks alone.
     """
     cyl = body.cls.is_cylinder
     prof, a, start, size0, half, box_len, box_taper = _end_face(profile, union, k, cyl, p_curved)
@@ -140,15 +144,21 @@ def fit_body(
         ref_line = ref - (ref @ a_line) * a_line
         ref_line /= np.linalg.norm(ref_line)
 
+    end2 = None if end is None else np.asarray(end, dtype=float)
+
     def line(e: np.ndarray | None) -> Fitted:
         if box_len is not None:
             # The box fit's length (and taper), also where a bent skeleton is weighed
             # against the line (a fat box's medial axis runs into its corners): the
-            # mask's exit along the axis is a far corner's, not the far face's.
+            # mask's exit along the axis is a far corner's, not the far face's. A known
+            # far end is not used here: measured (bench_strokes, ±3 px strokes), the box
+            # fit's own far face did as well or better (boxes within 3%: 5 -> 4 of 20 on
+            # seed 500, 6 -> 5 on seed 700, with the length from the stroke's end), its
+            # axis direction, 1-5 degrees off, being what limits the length.
             assert isinstance(prof, Rect3D)  # only the box fit sets a length
             swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
         else:
-            swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e)
+            swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e, end=end2)
         return Fitted(body, kind, swept, ref_line, True, prof)
 
     if straight:
@@ -294,13 +304,86 @@ def extend_to_boundary(path2: np.ndarray, mask: np.ndarray, share: float = 0.6) 
     return np.vstack([path2, extra])
 
 
-def straight_sweep(union, k, start, a, ref, size0, half, *, edges: np.ndarray | None = None) -> SweptAxis:
+#: A far end's pixel gives a length only where the axis runs at least this many degrees
+#: off that pixel's ray (nearer, the ray and the line are nearly one, and a pixel moves
+#: the end far along it).
+END_RAY_MIN_DEG = 5.0
+
+
+def length_to_pixel(end2: np.ndarray, k: Intrinsics, start: np.ndarray, a: np.ndarray) -> float | None:
+    """How far along the axis line ``start + t a`` (camera frame, ``a`` a unit vector)
+    its point nearest the ray back-projected from the pixel ``end2`` (2,) lies: the
+    length of a straight body whose far end's centre is seen at ``end2``. None where the
+    axis runs within :data:`END_RAY_MIN_DEG` of that ray or the point is not ahead of
+    the start."""
+    r = k.ray(end2[None])[0]
+    r /= np.linalg.norm(r)
+    b = float(a @ r)
+    if 1 - b * b < math.sin(math.radians(END_RAY_MIN_DEG)) ** 2:
+        return None
+    # d/dt and d/du of |start + t a - u r|^2 vanish: t + start.a = u b, u = start.r + t b.
+    t = (b * float(start @ r) - float(start @ a)) / (1 - b * b)
+    return t if t > 0 else None
+
+
+#: Rounds of :func:`_length_to_end`'s correction for where a round far end's ellipse
+#: is seen (it moves by a fraction of a pixel after the first).
+END_ROUNDS = 2
+
+
+def _rim_centre(k: Intrinsics, centre: np.ndarray, a: np.ndarray, ref: np.ndarray, radius: float) -> np.ndarray:
+    """The image (2,) of a circle's ellipse's centre (the circle about ``centre``, normal to
+    ``a``, of ``radius``): under perspective not the image of the circle's centre (on the
+    generated cans, up to 7 px from it)."""
+    import cv2
+
+    e1 = ref - (ref @ a) * a
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    phi = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    rim = k.project(centre + radius * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2)))
+    (cx, cy), _, _ = cv2.fitEllipseDirect(rim.astype(np.float32))
+    return np.array([cx, cy])
+
+
+def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray) -> float | None:
+    """The straight axis's length whose far end is seen at ``end2`` (2,): a box face's
+    centre is seen where its diagonals cross, at its centre's image
+    (:func:`length_to_pixel`); a round end's centre is seen where its ellipse's centre
+    is (the strokes' axis ends there, :func:`_rim_centre`), so the length is corrected
+    for that offset at the far end's fitted size, in :data:`END_ROUNDS` rounds."""
+    t = length_to_pixel(end2, k, start, a)
+    if t is None or half is not None:
+        return t
+    for _ in range(END_ROUNDS):
+        swept = sweep_axis(np.array([start, start + a * t]), union, k, ref=ref, size0=size0)
+        far = start + a * t
+        offset = _rim_centre(k, far, a, ref, float(swept.sizes[-1])) - k.project(far[None])[0]
+        if not np.isfinite(offset).all():
+            break
+        t_next = length_to_pixel(end2 - offset, k, start, a)
+        if t_next is None:
+            break
+        t = t_next
+    return t
+
+
+def straight_sweep(
+    union, k, start, a, ref, size0, half, *, edges: np.ndarray | None = None, end: np.ndarray | None = None
+) -> SweptAxis:
     """Sweep along the profile's normal, ending where the projected end cap meets the mask.
 
     ``edges``: the final sweep's sizes are also fitted to the photo's edges
     (:func:`sweep_axis`); the length is the mask's alone, found as without them (the
     length search jumps between factors, and a size that moves a fraction of a pixel
-    would move the end by a tenth of the length)."""
+    would move the end by a tenth of the length). ``end``: the pixel (2,) where the axis
+    ends in the image; the length then follows from it (:func:`length_to_pixel`) and the
+    mask gives the sizes only (where the axis runs too near that pixel's ray, the mask
+    gives the length as without it)."""
+    t_known = None if end is None else _length_to_end(union, k, start, a, ref, size0, half, end)
+    if t_known is not None:
+        axis3 = np.array([start, start + a * t_known])
+        return sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half, inscribed_end=True, edges=edges)
     scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
     t_exit = _line_exit(union, k, start, a, scale_len)
     axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])

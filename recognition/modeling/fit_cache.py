@@ -3,8 +3,8 @@
 The studio fits the photo's masks again after every correction, yet most corrections
 touch one part: deleting a handle leaves the body's masks as they were. A body with a
 profile is fitted (:func:`~recognition.modeling.body.fit_body`, most of the stage's time)
-from its own two masks, the camera, its straight/curved probability, the options and
-the photo's edges only, so the same inputs give the same fit and it can be kept.
+from its own two masks, the camera, its straight/curved probability, the options, the
+photo's edges and the pixel where its axis ends (where the strokes gave one) only, so the same inputs give the same fit and it can be kept.
 What follows the per-body fits (the profile-less parts hung from them, the placement
 by contact, the coaxial snap) depends on every part, so it runs again each time, on
 copies: nothing the cache holds is ever handed out to be changed.
@@ -55,10 +55,16 @@ class FitCache:
         curved: float | None,
         options: ModelingOptions,
         edges: bytes | None,
+        *,
+        end: tuple[float, float] | None = None,
     ) -> bytes:
         """What the body's fit depends on: both masks (names, classes, pixels), the
-        camera, the classifier's word, the options and the edge map's digest."""
-        head = repr((body.name, body.cls.value, profile.name, profile.cls.value, k, curved, options, edges)).encode()
+        camera, the classifier's word, the options, the edge map's digest and the pixel
+        where its axis ends (``end``, None: not given)."""
+        end_px = None if end is None else (float(end[0]), float(end[1]))
+        head = repr(
+            (body.name, body.cls.value, profile.name, profile.cls.value, k, curved, options, edges, end_px)
+        ).encode()
         return hashlib.blake2b(head, digest_size=16).digest() + _digest(body.mask, profile.mask)
 
     @staticmethod

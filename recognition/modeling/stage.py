@@ -97,14 +97,18 @@ def fit_all(
     *,
     edges: np.ndarray | None = None,
     cache: FitCache | None = None,
+    ends: Mapping[str, tuple[float, float]] | None = None,
 ) -> tuple[list[Fitted], list[list[str]]]:
     """Every body fitted in the camera frame: those with a profile first, then the
     profile-less ones (hung from a parent, or seen from the side), then placed at one
     depth; and the sets of bodies on one axis (snapped onto it). ``edges``: the photo's
     edge map at the masks' resolution, which the straight bodies swept from a profile are
     also sized to (:func:`~recognition.modeling.body.fit_body`). ``cache``: per-body fits kept from
-    earlier calls (:class:`~recognition.modeling.fit_cache.FitCache`)."""
+    earlier calls (:class:`~recognition.modeling.fit_cache.FitCache`). ``ends``: body mask
+    name -> the pixel (x, y) at the masks' resolution where its axis ends in the image,
+    which a straight body's length follows from (:func:`fit_body`)."""
     curved = curved or {}
+    ends = ends or {}
     edges_key = FitCache.edges_digest(edges) if cache is not None else None
     fitted: dict[str, Fitted] = {}
     unions: dict[str, np.ndarray] = {}
@@ -120,15 +124,15 @@ def fit_all(
             warnings.append(f"{body.name}: {len(profs)} profiles; modeled from {how} ({prof.name})")
         union = unions[body.name] = body.mask | prof.mask
         try:
-            p_curved = curved.get(body.name)
+            p_curved, end = curved.get(body.name), ends.get(body.name)
 
-            def fit(body=body, prof=prof, union=union, p_curved=p_curved) -> Fitted:
-                return fit_body(body, prof, union, k, p_curved, options, edges=edges)
+            def fit(body=body, prof=prof, union=union, p_curved=p_curved, end=end) -> Fitted:
+                return fit_body(body, prof, union, k, p_curved, options, edges=edges, end=end)
 
             if cache is None:
                 fitted[body.name] = fit()
             else:
-                key = cache.key(body, prof, k, p_curved, options, edges_key)
+                key = cache.key(body, prof, k, p_curved, options, edges_key, end=end)
                 fitted[body.name] = cache.fitted(key, fit)
             fitted[body.name].profile_mask = prof.name
         except FIT_FAILURES as err:  # a degenerate profile: model the body without it
@@ -279,6 +283,23 @@ def _edge_map(edges, width: int, height: int) -> np.ndarray:
     return e if gradient else np.clip(e, 0.0, 1.0)
 
 
+def _far_ends(ends: Mapping[str, tuple[float, float]] | None, masks: MaskSet) -> dict[str, tuple[float, float]]:
+    """``ends`` checked: each a body mask's name and a finite pixel (x, y) on the masks."""
+    bodies = {b.name for b in masks.bodies}
+    out: dict[str, tuple[float, float]] = {}
+    for name, px in (ends or {}).items():
+        if name not in bodies:
+            raise BadInputError(f"ends[{name!r}]", "names no body mask of these masks")
+        try:
+            x, y = (float(v) for v in px)
+        except (TypeError, ValueError):
+            raise BadInputError(f"ends[{name!r}]", f"must be an x, y pixel pair (got {px!r})") from None
+        if not (0 <= x <= masks.width and 0 <= y <= masks.height):
+            raise BadInputError(f"ends[{name!r}]", f"({x:g}, {y:g}) is off the {masks.width}x{masks.height} masks")
+        out[name] = (x, y)
+    return out
+
+
 def _resized(edges: np.ndarray, width: int, height: int) -> np.ndarray:
     """The edge map at ``width`` x ``height`` (area-averaged when shrinking)."""
     if edges.shape[:2] == (height, width):
@@ -322,6 +343,7 @@ def fit_parts(
     assign: Mapping[str, str] | None = None,
     edges: np.ndarray | None = None,
     cache: FitCache | None = None,
+    ends: Mapping[str, tuple[float, float]] | None = None,
 ) -> FittedParts:
     """Labelling, classification, focal length and the fit of every part (see
     :func:`model_from_masks`). ``assign``: profile mask name -> body mask name, pairs that
@@ -335,11 +357,17 @@ def fit_parts(
     (:func:`~recognition.modeling.sweep.edge_runs`).
     None: the masks alone. ``cache``: a :class:`~recognition.modeling.fit_cache.FitCache`
     whose per-body fits are used where a body's inputs are unchanged (the studio's
-    corrections); None: every body is fitted."""
+    corrections); None: every body is fitted. ``ends``: body mask name -> the pixel
+    (x, y) of the masks where that body's axis ends in the image, as the 3-Sweep axis
+    stroke's snapped end gives it (:attr:`~recognition.modeling.strokes.StrokeMasks.far_end`);
+    a straight body's length then follows from its fitted axis line and that pixel
+    instead of from its mask's outline (:func:`~recognition.modeling.body.fit_body`)."""
     t0 = time.perf_counter()
     full_w, full_h = masks.width, masks.height
     edge_map = None if edges is None else _edge_map(edges, full_w, full_h)
+    far_ends = _far_ends(ends, masks)
     masks, work_scale = downsample(masks, WORK_PX)
+    far_ends = {name: (x * work_scale, y * work_scale) for name, (x, y) in far_ends.items()}
     if edge_map is not None:
         edge_map = _resized(edge_map, masks.width, masks.height)
     warnings = list(masks.warnings)
@@ -365,6 +393,7 @@ def fit_parts(
         options,
         edges=edge_map,
         cache=cache,
+        ends=far_ends,
     )
     if not fitted:
         raise NothingFoundError("masks", "no part could be modeled (no body has a visible profile or an axis to sweep)")
@@ -427,6 +456,7 @@ def model_from_masks(
     classifier=None,
     options: ModelingOptions = ModelingOptions(),
     edges: np.ndarray | None = None,
+    ends: Mapping[str, tuple[float, float]] | None = None,
 ) -> ModelingResult:
     """The modeling stage: validated masks in, a validated part graph out.
 
@@ -435,6 +465,7 @@ def model_from_masks(
     ``p_curved(body, profiles)``); None leaves the choice to the geometry. ``options``
     turns sub-steps off (:class:`recognition.modeling.options.ModelingOptions`).
     ``edges``: the photo's edge map, which the sizes are also fitted to (:func:`fit_parts`).
+    ``ends``: body mask name -> where its axis ends in the image (:func:`fit_parts`).
     """
-    fit = fit_parts(masks, focal_px=focal_px, classifier=classifier, options=options, edges=edges)
+    fit = fit_parts(masks, focal_px=focal_px, classifier=classifier, options=options, edges=edges, ends=ends)
     return graph_from_fit(fit, size_mm=size_mm, name=name)

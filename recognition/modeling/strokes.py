@@ -137,13 +137,21 @@ class BoxStrokes:
 @dataclass(frozen=True)
 class StrokeMasks:
     """The masks (H, W) bool (the body holds the profile), whether it is a cylinder, the
-    snapped end's outline (m, 2) and the body's axis (n, 2) as drawn, px."""
+    snapped end's outline (m, 2) and the body's axis (n, 2) as fitted to the edges (from
+    the snapped end's centre to the far end's), px."""
 
     profile: np.ndarray
     body: np.ndarray
     cylinder: bool
     end: np.ndarray
     axis: np.ndarray
+
+    @property
+    def far_end(self) -> tuple[float, float]:
+        """The pixel (x, y) where the body's axis ends, snapped to the photo's edges: what
+        the modeling stage takes as the body's far end (``fit_parts(ends=...)``), which a
+        straight body's length follows from."""
+        return float(self.axis[-1, 0]), float(self.axis[-1, 1])
 
 
 # ---------------------------------------------------------------------- checking strokes

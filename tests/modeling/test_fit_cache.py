@@ -91,3 +91,25 @@ def test_the_cache_keeps_only_its_size():
         fit_parts(masks, focal_px=f, cache=cache)
     fit_parts(masks, focal_px=500.0, cache=cache)  # the oldest was dropped
     assert (cache.misses, cache.hits) == (4, 0)
+
+
+def test_a_bodys_far_end_is_part_of_its_key():
+    # The mug's body (cylinder_body_1) with and without a far end given: fitted anew, and
+    # the cached fit with the end is the fit with it (its length follows from the end).
+    masks, cache = _masks(), FitCache()
+    plain = fit_parts(masks, focal_px=FOCAL, cache=cache)
+    body = next(f for f in plain.fitted if f.body.name == "cylinder_body_1")
+    far = body.swept.centres[-1] + 0.2 * (body.swept.centres[-1] - body.swept.centres[0])
+    end = tuple(float(v) for v in (FOCAL * far[:2] / far[2] + [masks.width / 2, masks.height / 2]))
+    misses = cache.misses
+    with_end = fit_parts(masks, focal_px=FOCAL, cache=cache, ends={"cylinder_body_1": end})
+    assert cache.misses == misses + 1  # only the body whose end was given is fitted anew
+    _same_fits(with_end, fit_parts(masks, focal_px=FOCAL, ends={"cylinder_body_1": end}))
+    length = [
+        float(np.linalg.norm(f.swept.centres[-1] - f.swept.centres[0]))
+        for fit in (plain, with_end)
+        for f in fit.fitted
+        if f.body.name == "cylinder_body_1"
+    ]
+    assert length[1] > 1.1 * length[0]  # the end given 20 % further along the axis
+    _same_fits(fit_parts(masks, focal_px=FOCAL, cache=cache), plain)

@@ -9,7 +9,7 @@ hand's strokes are.
 
 from __future__ import annotations
 
-import importlib.util
+import json
 import math
 
 import numpy as np
@@ -22,7 +22,7 @@ from recognition.metrics import mask_iou
 from recognition.modeling import model_from_masks
 from recognition.modeling.strokes import BoxStrokes, CylinderStrokes, masks_from_strokes
 from recognition.synth.engine import SynthConfig, write_scene
-from tests.helpers import ROOT
+from tests.helpers import ROOT, bench_module
 
 #: Generated scenes (512 px, no clutter), as bench/bench_strokes.py makes them (its noise
 #: seeded by the scene's seed). The modeling stage's own box fit misses some boxes by more
@@ -35,15 +35,7 @@ CAN_SEED, BOX_SEED = 502, 14
 BENT_SKELETON_BOX_SEEDS = (509, 503)
 
 
-def _bench():
-    spec = importlib.util.spec_from_file_location("bench_strokes", ROOT / "bench" / "bench_strokes.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-BENCH = _bench()
+BENCH = bench_module("bench_strokes")
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +79,54 @@ def test_strokes_give_the_true_part(scenes, family, noise, tolerance):
     assert mask_iou(got.body, true_masks.bodies[0].mask) >= 0.9
     assert mask_iou(got.profile, true_masks.profiles[0].mask) >= 0.9
     assert not (got.profile & ~got.body).any()
+
+
+#: A can (bench_strokes seed 500, ±3 px) whose silhouette length search picked x1.25 of
+#: the end-cap estimate (29 % too long) although the stroked far end was within 1 px.
+LONG_SEARCH_CAN_SEED = 500
+
+
+def test_the_stroked_far_end_gives_a_cans_length(tmp_path):
+    write_scene(
+        SynthConfig(count=1, seed=LONG_SEARCH_CAN_SEED, size=512, families=("can",), clutter=False), 0, tmp_path
+    )
+    scene = tmp_path / "scene_000000"
+    image, truth = load_photo(scene / "image.jpg"), load_graph(scene / "parts.json")
+    got = masks_from_strokes(image, BENCH.true_strokes(truth, np.random.default_rng(LONG_SEARCH_CAN_SEED), 3.0))
+    masks = MaskSet(
+        image.shape[1],
+        image.shape[0],
+        (
+            Instance(MaskClass.CYLINDER_BODY, 0, got.body, "strokes"),
+            Instance(MaskClass.CYLINDER_PROFILE, 0, got.profile, "strokes"),
+        ),
+    )
+    focal = BENCH._camera(truth).fx
+    want = BENCH.measures(truth)
+    alone = BENCH.measures(model_from_masks(masks, focal_px=focal).graph)
+    ends = {masks.bodies[0].name: got.far_end}
+    hinted = BENCH.measures(model_from_masks(masks, focal_px=focal, ends=ends).graph)
+    # From the masks alone the length is off by more than the benchmark's 3 %; from the
+    # far end, within it, and the radius is the same fit's.
+    assert abs(alone["length"] / want["length"] - 1) > BENCH.TOLERANCE
+    assert hinted["length"] == pytest.approx(want["length"], rel=BENCH.TOLERANCE)
+    assert hinted["radius"] == pytest.approx(want["radius"], rel=BENCH.TOLERANCE)
+    # The far end is where the fitted axis ends: the last point of the masks' axis.
+    assert got.far_end == tuple(got.axis[-1])
+
+
+@pytest.mark.parametrize(
+    ("ends", "error"),
+    [
+        ({"cylinder_body_9": (10, 10)}, r"^ends\['cylinder_body_9'\]: names no body mask"),
+        ({"cylinder_body_0": (10,)}, r"^ends\['cylinder_body_0'\]: must be an x, y pixel pair"),
+        ({"cylinder_body_0": (10, 900)}, r"^ends\['cylinder_body_0'\]: \(10, 900\) is off the 512x512 masks"),
+    ],
+)
+def test_a_bad_far_end_is_one_sentence(scenes, ends, error):
+    image, truth, true_masks = scenes["can"]
+    with pytest.raises(BadInputError, match=error):
+        model_from_masks(true_masks, focal_px=BENCH._camera(truth).fx, ends=ends)
 
 
 @pytest.mark.parametrize("seed", BENT_SKELETON_BOX_SEEDS)
@@ -222,3 +262,59 @@ def test_studio_strokes_add_a_part(tmp_path):
         assert session.current is now
     finally:
         session.close()
+
+
+def test_a_stroked_parts_far_end_is_kept_saved_and_reopened(tmp_path):
+    from autosweep_cad.pipeline.studio.session import STUDIO_FILE, Session
+
+    out = tmp_path / "out"
+    session = Session.open_photo(ROOT / "samples" / "mug.jpg", out, masks=ROOT / "samples" / "mug_masks")
+    try:
+        body = next(p for p in session.current.result.graph.parts if p.parent is None)
+        strokes = _mug_strokes(session.current.work.masks)
+        session.delete_part(body.name)
+        stroked = session.add_strokes(strokes)
+        ((name, end),) = stroked.work.ends
+        # The new body's, at the snapped end of its axis stroke.
+        assert stroked.note.startswith(f"the strokes gave {name}, ")
+        assert end == masks_from_strokes(session.image, strokes).far_end
+        # An unrelated correction (the handle deleted) keeps it, and the fit with it.
+        handle = next(p for p in stroked.result.graph.parts if p.parent is not None)
+        kept = session.delete_part(handle.name)
+        assert kept.work.ends == stroked.work.ends
+        session.save()
+        saved = json.loads((out / STUDIO_FILE).read_text())
+        assert saved["ends"] == {name: list(end)}
+        # Erasing part of the stroked body: the strokes no longer describe it.
+        mask = next(i for i in kept.work.masks.bodies if i.name == name).mask
+        ys, xs = np.nonzero(mask)
+        erased = session.paint(name, [[float(xs.mean()), float(ys.max()) - 2]], 6, erase=True)
+        assert erased.work.ends == ()
+    finally:
+        session.close()
+    reopened = Session.reopen(out)
+    try:
+        assert reopened.current.work.ends == kept.work.ends
+        assert (reopened.current.folder / "parts.json").read_text() == (out / "parts.json").read_text()
+    finally:
+        reopened.close()
+
+
+@pytest.mark.parametrize(
+    ("ends", "what"),
+    [
+        ({"cylinder_body_7": [10, 10]}, "gives an end to a body that masks/ does not hold"),
+        ({"cylinder_body_0": [10]}, "ends are not a map of body masks to [x, y] pixels on the photo"),
+        ({"cylinder_body_0": [10, 1e9]}, "ends are not a map of body masks to [x, y] pixels on the photo"),
+        (["cylinder_body_0"], "ends are not a map of body masks to [x, y] pixels on the photo"),
+    ],
+)
+def test_a_saved_folder_with_damaged_ends_is_refused_in_one_line(tmp_path, ends, what):
+    from autosweep_cad.pipeline.studio.session import Session
+    from tests.pipeline.test_studio import _saved_by_hand
+
+    folder = _saved_by_hand(tmp_path / "out", ends=ends)
+    with pytest.raises(BadInputError) as err:
+        Session.reopen(folder)
+    text = str(err.value)
+    assert what in text and text.startswith(str(folder)) and "\n" not in text

@@ -14,7 +14,9 @@ or confirmed scores 1, as given masks do in the confidence model
 A profile the user assigned to a body is a pair of mask names (:func:`assigned`), which
 the modeling stage forces (``fit_parts(..., assign=...)``); a number edit is one edit of
 ``autosweep edit`` (:func:`checked_edit`), applied to the fitted graph by the edit
-library itself (:func:`edited`).
+library itself (:func:`edited`). A stroked part's far end is a pair of its body mask's
+name and the pixel where its axis ends (:func:`kept_ends`), which the modeling stage
+takes as its length's (``fit_parts(..., ends=...)``).
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ Assignments = tuple[tuple[str, str], ...]
 #: One edit as :func:`autosweep_cad.edit.edit_graph` takes it: ``("op", "NAME:PART[:ARGS]")``
 #: or ``("set", "PATH=VALUE")``, the spellings of ``autosweep edit --op`` and ``--set``.
 Edit = tuple[str, str]
+#: Body mask name -> the pixel (x, y) where its stroked axis ends, as pairs.
+Ends = tuple[tuple[str, tuple[float, float]], ...]
 #: The longest edit text taken (a path and a value, or an operation and its arguments).
 MAX_EDIT = 200
 #: The brush's radius, whole px, at least and at most ...
@@ -347,6 +351,17 @@ def kept_assignments(masks: MaskSet, assign: Assignments) -> Assignments:
     profiles = {i.name for i in masks.profiles}
     bodies = {i.name for i in masks.bodies}
     return tuple((p, b) for p, b in assign if p in profiles and b in bodies)
+
+
+def kept_ends(before: MaskSet, after: MaskSet, ends: Ends) -> Ends:
+    """The stroked bodies' far ends whose body mask ``after`` still holds with the pixels
+    it had ``before`` (a deleted, re-classed, painted or erased body takes its end with
+    it: the strokes no longer describe that mask)."""
+    was = {i.name: i.mask for i in before.bodies}
+    now = {i.name: i.mask for i in after.bodies}
+    return tuple(
+        (name, px) for name, px in ends if name in was and name in now and np.array_equal(was[name], now[name])
+    )
 
 
 def checked_edit(kind: object, text: object) -> Edit:

@@ -59,8 +59,8 @@ __all__ = ["SCHEMA", "STUDIO_FILE", "Session", "Version", "Work"]
 
 #: The file Save writes beside the outputs of ``run``: the photo's copy, the model's
 #: name and size, whether ``mask_scores.json`` belongs to these masks, and (optional, so
-#: that a folder saved before them reads) the profiles assigned by hand and the number
-#: edits, which reopening applies again to the masks' fit.
+#: that a folder saved before them reads) the profiles assigned by hand, the number
+#: edits and the stroked bodies' far ends, which reopening applies again to the masks' fit.
 STUDIO_FILE = "studio.json"
 SCHEMA = "autosweep.studio/1"
 #: Versions kept for undo; older ones are dropped with their files.
@@ -83,14 +83,17 @@ _MODEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 class Work:
     """What the user has reached: the photo's masks, the segmenter's scores of them (None:
     all given by the user), the model's largest dimension in mm as fitted, the profiles
-    assigned to a body by hand (profile mask, body mask) and the number edits (as
-    :func:`autosweep_cad.edit.edit_graph` takes them), in the order given."""
+    assigned to a body by hand (profile mask, body mask), the number edits (as
+    :func:`autosweep_cad.edit.edit_graph` takes them), in the order given, and the far
+    ends of the stroked parts' axes (body mask, pixel (x, y); their lengths follow from
+    them, ``fit_parts(..., ends=...)``), kept while their body masks are unchanged."""
 
     masks: MaskSet
     scores: dict[str, float] | None
     size_mm: float
     assign: tuple[tuple[str, str], ...] = ()
     edits: tuple[tuple[str, str], ...] = ()
+    ends: tuple[tuple[str, tuple[float, float]], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -202,6 +205,7 @@ class Session:
             fov_deg=None,
             assign=dict(work.assign) or None,
             cache=self._fits,
+            ends=dict(work.ends) or None,
         )
 
     def _graph(self, fit: FittedParts, work: Work, size_mm: float) -> ModelingResult:
@@ -273,18 +277,22 @@ class Session:
         scores: dict[str, float] | None,
         note: str,
         assign: tuple[tuple[str, str], ...] | None = None,
+        ends: tuple[tuple[str, tuple[float, float]], ...] | None = None,
     ) -> Version:
         """A new version from corrected masks (``assign``: the forced pairs, None: the
-        current ones that still name a profile and a body), fitted again; the number
+        current ones that still name a profile and a body; ``ends``: the stroked bodies'
+        far ends, None: the current ones whose body masks are unchanged), fitted again; the number
         edits on parts whose masks the correction changed are dropped (they describe the
         fitted part, not the masks), the others applied again
         (:func:`~autosweep_cad.pipeline.studio.corrections.kept_edits`)."""
-        from autosweep_cad.pipeline.studio.corrections import kept_assignments, kept_edits
+        from autosweep_cad.pipeline.studio.corrections import kept_assignments, kept_edits, kept_ends
 
         now = self.current
         work = now.work
         pairs = kept_assignments(masks, work.assign if assign is None else assign)
-        new = replace(work, masks=masks, scores=scores, assign=pairs, edits=())
+        if ends is None:
+            ends = kept_ends(work.masks, masks, work.ends)
+        new = replace(work, masks=masks, scores=scores, assign=pairs, edits=(), ends=ends)
         fit, focal_from = self._fit(new)
         kept: tuple[tuple[str, str], ...] = ()
         dropped = work.edits
@@ -375,14 +383,17 @@ class Session:
         masks (:func:`recognition.modeling.strokes.masks_from_strokes`, snapped to the
         photo's edges) are added, and the masks fitted again as for a boxed part. Bad
         strokes, or strokes on a part already modeled, raise BadInputError and leave the
-        session as it was."""
-        from autosweep_cad.pipeline.studio.corrections import stroked
+        session as it was. The new body's length follows from where the axis stroke ends,
+        snapped (:attr:`~recognition.modeling.strokes.StrokeMasks.far_end`), for as long as
+        its body mask is left as the strokes gave it."""
+        from autosweep_cad.pipeline.studio.corrections import kept_ends, stroked
         from recognition.modeling.strokes import masks_from_strokes
 
         got = masks_from_strokes(self.image, strokes)
         work = self.current.work
         masks, scores, names = stroked(work.masks, work.scores, got.body, got.profile, got.cylinder)
-        return self._refit(masks, scores, f"the strokes gave {', '.join(names)}")
+        ends = (*kept_ends(work.masks, masks, work.ends), (names[0], got.far_end))
+        return self._refit(masks, scores, f"the strokes gave {', '.join(names)}", ends=ends)
 
     def paint(
         self,
@@ -489,6 +500,7 @@ class Session:
             "mask_scores": now.work.scores is not None,
             "assign": dict(now.work.assign),
             "edits": [list(e) for e in now.work.edits],
+            "ends": {name: list(px) for name, px in now.work.ends},
         }
         with staged_dir(self.out, whole=("masks",)) as stage:
             for src in sorted(now.folder.rglob("*")):
@@ -532,7 +544,8 @@ def read_saved(out: Path) -> tuple[Path, str, Work]:
     masks = read_masks(out / "masks", shape=image.shape[:2])
     scores = _saved_scores(out, masks) if doc["mask_scores"] else None
     assign, edits = _saved_corrections(out, doc, masks)
-    return photo, doc["name"], Work(masks, scores, float(doc["size_mm"]), assign, edits)
+    ends = _saved_ends(out, doc, masks)
+    return photo, doc["name"], Work(masks, scores, float(doc["size_mm"]), assign, edits, ends)
 
 
 def _saved_corrections(
@@ -556,6 +569,29 @@ def _saved_corrections(
     except BadInputError as err:
         raise BadInputError(where, f"{STUDIO_FILE} holds an edit the studio does not take ({err})") from err
     return pairs, checked
+
+
+def _saved_ends(out: Path, doc: dict, masks: MaskSet) -> tuple[tuple[str, tuple[float, float]], ...]:
+    """The stroked bodies' far ends of a :data:`STUDIO_FILE` (absent in a folder saved
+    before them: none), checked: body masks that masks/ holds, pixels on the photo."""
+    where = str(out)
+    ends = doc.get("ends", {})
+    bodies = {i.name for i in masks.bodies}
+
+    def pixel(px: object) -> bool:
+        return (
+            isinstance(px, list)
+            and len(px) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in px)
+            and 0 <= px[0] <= masks.width
+            and 0 <= px[1] <= masks.height
+        )
+
+    if not isinstance(ends, dict) or not all(pixel(px) for px in ends.values()):
+        raise BadInputError(where, f"{STUDIO_FILE}'s ends are not a map of body masks to [x, y] pixels on the photo")
+    if not set(ends) <= bodies:
+        raise BadInputError(where, f"{STUDIO_FILE} gives an end to a body that masks/ does not hold")
+    return tuple((name, (float(px[0]), float(px[1]))) for name, px in ends.items())
 
 
 def _studio_doc(out: Path) -> dict:
