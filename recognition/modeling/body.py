@@ -128,21 +128,13 @@ def fit_body(
     start2 = k.project(start[None])[0]
     path2 = _skeleton_from_profile(union, profile.mask, start2)
     u2 = k.project(np.array([start, start + a * size0]))
-    sure = p_curved is not None and not CURVED_UNSURE[0] <= p_curved <= CURVED_UNSURE[1]
-    if len(path2) < 4 or (sure and p_curved is not None and p_curved < CURVED_UNSURE[0]):
-        straight = True
-    elif sure:
-        straight = False
-    else:
-        straight = axis_mod.follows_line(path2, start2, u2[1] - u2[0])
+    straight, sure = _reads_straight(path2, start2, u2, p_curved)
     kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
     if box_len is not None:
         # The box fit already placed the axis against the body's outline.
         a_line, ref_line = a, ref
     else:
-        a_line = _rectify_axis(a, start, start2, body.mask & ~profile.mask, k)
-        ref_line = ref - (ref @ a_line) * a_line
-        ref_line /= np.linalg.norm(ref_line)
+        a_line, ref_line = _line_axis(a, ref, start, start2, body.mask & ~profile.mask, k)
 
     end2 = None if end is None else np.asarray(end, dtype=float)
 
@@ -188,6 +180,25 @@ def fit_body(
     if silhouette_iou([curved_fit], k, union) > silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit if edges is None else line(edges)
+
+
+def _reads_straight(path2: np.ndarray, start2: np.ndarray, u2: np.ndarray, p_curved: float | None) -> tuple[bool, bool]:
+    """Whether the axis is read straight, and whether the classifier was sure of it
+    (outside :data:`CURVED_UNSURE`); unsure, the skeleton's shape decides."""
+    sure = p_curved is not None and not CURVED_UNSURE[0] <= p_curved <= CURVED_UNSURE[1]
+    if len(path2) < 4 or (sure and p_curved is not None and p_curved < CURVED_UNSURE[0]):
+        return True, sure
+    if sure:
+        return False, sure
+    return axis_mod.follows_line(path2, start2, u2[1] - u2[0]), sure
+
+
+def _line_axis(a, ref, start, start2, side_mask, k) -> tuple[np.ndarray, np.ndarray]:
+    """A straight body's axis, rectified against its side's outline, and its section
+    reference made orthogonal to it."""
+    a_line = _rectify_axis(a, start, start2, side_mask, k)
+    ref_line = ref - (ref @ a_line) * a_line
+    return a_line, ref_line / np.linalg.norm(ref_line)
 
 
 def _section_ref(start: np.ndarray, a: np.ndarray, cyl: bool, prof: Circle3D | Rect3D) -> np.ndarray:

@@ -377,10 +377,7 @@ def fit_parts(
     t1 = time.perf_counter()
     cx, cy = masks.width / 2, masks.height / 2
     estimated = focal_px is None
-    curved = None
-    if classifier is not None:
-        profiles = masks.union(masks.profiles)
-        curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
+    curved = None if classifier is None else _p_curved(classifier, masks)
     t_classify = time.perf_counter()
     f = estimate_focal(masks, labels, cx, cy) if focal_px is None else float(focal_px) * work_scale
     t2 = time.perf_counter()
@@ -416,6 +413,12 @@ def fit_parts(
         tuple(s.parallel for s in legs),
         tuple(s.floor for s in legs if s.floor),
     )
+
+
+def _p_curved(classifier, masks: MaskSet) -> dict[str, float]:
+    """The trajectory classifier's probability that each body's axis is curved."""
+    profiles = masks.union(masks.profiles)
+    return {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
 
 
 def graph_from_fit(fit: FittedParts, *, size_mm: float = DEFAULT_SIZE_MM, name: str = "model") -> ModelingResult:
