@@ -221,7 +221,8 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
 
 def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     """A profile-less body: its skeleton lifted onto a plane through the parent's axis
-    (:func:`handle_plane`)."""
+    (:func:`handle_plane`), swept round, or square for a cuboid body mask (a bar handle,
+    or the studio's "this handle is a cuboid"), its side the mask's width."""
     pc = parent.swept.centres
     parent2 = k.project(pc)
     # Start the skeleton at its end nearest the parent's axis.
@@ -238,19 +239,24 @@ def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     run = mask_run(body.mask, path2[mid], np.array([-d2[1], d2[0]]))
     width_px = (run[1] - run[0]) if run else 4.0
     r0 = 0.5 * width_px * pts3[mid, 2] / k.f
-    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
-    # The first frame was pinned to r0; use the fitted mid value at both ends instead.
-    sizes = swept.sizes.copy()
-    sizes[0] = sizes[1]
-    return Fitted(
-        body,
-        PartKind.CYLINDER,
-        bridged_to(parent, SweptAxis(swept.centres, swept.tangents, sizes)),
-        plane_n,
-        False,
-        None,
-        parent=parent.body.name,
-    )
+    if body.cls.is_cylinder:
+        swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=r0, hold_end=False)
+        # The first frame was pinned to r0; use the fitted mid value at both ends instead.
+        sizes = swept.sizes.copy()
+        sizes[0] = sizes[1]
+        axis = bridged_to(parent, SweptAxis(swept.centres, swept.tangents, sizes))
+        return Fitted(body, PartKind.CYLINDER, axis, plane_n, False, None, parent=parent.body.name)
+    # Square sections, half a side r0, one side in the handle's plane (as a side-view bar's).
+    swept = sweep_axis(pts3, body.mask, k, ref=plane_n, size0=1.0, half=(r0, r0), hold_end=False)
+    sizes = swept.sizes / swept.sizes[1]
+    sizes[0] = 1.0
+    axis = bridged_to(parent, SweptAxis(swept.centres, swept.tangents, sizes))
+    t0 = axis.tangents[0]
+    v = plane_n - (plane_n @ t0) * t0
+    v /= np.linalg.norm(v)
+    side = 2 * r0 * float(swept.sizes[1])
+    rect = Rect3D(axis.centres[0], np.cross(v, -t0), v, side, side)
+    return Fitted(body, PartKind.CUBOID, axis, plane_n, False, rect, parent=parent.body.name)
 
 
 #: A profile-less part hangs straight from its parent (a table's leg, a lamp's stem) when

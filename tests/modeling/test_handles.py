@@ -113,3 +113,38 @@ def test_apex_asymmetry_is_zero_on_a_symmetric_arc_and_signed_by_a_shear():
     sheared = arc + np.outer(0.2 * (arc[:, 0] - 1.0), a)  # the far part climbs
     assert apex_asymmetry(sheared, origin, a) > 0.1
     assert apex_asymmetry(arc - np.outer(0.2 * (arc[:, 0] - 1.0), a), origin, a) < -0.1
+
+
+def test_a_cuboid_handle_mask_is_swept_square_and_builds(tmp_path):
+    # The sample mug's handle mask given as a cuboid body (a bar handle; the studio's
+    # class change): the handle is swept with square sections of its mask's width, in
+    # the same plane, attached, and builds to a valid solid.
+    from dataclasses import replace
+
+    from autosweep_cad.graph import PartKind, Rectangle
+    from autosweep_cad.solids.build import build_model
+    from recognition.masks import MaskClass, MaskSet
+    from tests.helpers import ROOT
+
+    masks = read_masks(ROOT / "samples" / "mug_masks")
+    handle = min(masks.bodies, key=lambda i: i.area)
+    square = MaskSet(
+        masks.width,
+        masks.height,
+        tuple(replace(i, cls=MaskClass.CUBOID_BODY, number=0) if i is handle else i for i in masks.instances),
+    )
+    round_graph = model_from_masks(masks).graph
+    graph = model_from_masks(square).graph
+    (bar,) = [p for p in graph.parts if p.parent is not None]
+    (ring,) = [p for p in round_graph.parts if p.parent is not None]
+    assert bar.kind is PartKind.CUBOID and isinstance(bar.profile, Rectangle) and ring.kind is PartKind.CYLINDER
+    # Mid-way, the square's side is at most the round section's diameter, and at least
+    # 1/sqrt(2) of it (a square seen turned looks wider than its side); the plane the same.
+    assert bar.profile.width == pytest.approx(bar.profile.height)
+    side = bar.profile.width * bar.scales[len(bar.scales) // 2]
+    diameter = 2 * ring.profile.radius * ring.scales[len(ring.scales) // 2]
+    assert 0.7 <= side / diameter <= 1.05
+    assert _angle(_normal(graph, bar), _normal(round_graph, ring)) < 1.0
+    assert BENCH.attachment_gaps(graph)[0] <= 1.1
+    model = build_model(graph)
+    assert [bp.name for bp in model.parts] == list(graph.names) and all(bp.solid.is_valid for bp in model.parts)

@@ -174,6 +174,15 @@ def test_an_edit_on_a_part_a_dropped_edit_made_is_dropped_with_it(studio):
     assert studio.undo() is edited
 
 
+def test_a_handle_mask_made_a_cuboid_makes_a_square_handle(studio):
+    # The class change reaches the part's kind: a cuboid body mask without a profile
+    # hanging from the mug is swept with square sections.
+    v = studio.set_class(HANDLE, MaskClass.CUBOID_BODY)
+    (handle,) = [p for p in v.result.graph.parts if p.parent == "body_0"]
+    assert handle.kind.value == "cuboid" and handle.profile.width == handle.profile.height
+    studio.undo()
+
+
 def test_a_new_dimension_keeps_the_number_edits(studio):
     studio.edit("op", "size:body_0:radius=40")
     v = studio.set_dimension("body_0", Measure.HEIGHT, 95.0)
