@@ -126,10 +126,10 @@ def test_a_dimension_of_zero_or_less_is_refused_and_the_model_stays(studio, mm):
 def test_a_class_change_refits_with_the_new_class(studio):
     v = studio.set_class("cylinder_body_0", MaskClass.CUBOID_BODY)
     assert "cuboid_body_0" in _names(v) and "cylinder_body_0" not in _names(v)
-    # The part is fitted again from the re-classed mask (a profile-less part hung from a
-    # body is a handle, which the modeling stage sweeps round whatever its class).
+    # The part is fitted again from the re-classed mask: a profile-less cuboid body hung
+    # from a body is a handle swept with square sections.
     assert v.result.sources["handle_0"] == ("cuboid_body_0",)
-    assert {p.kind for p in v.result.graph.parts} == {PartKind.CYLINDER}
+    assert {p.name: p.kind for p in v.result.graph.parts} == {"body_0": PartKind.CYLINDER, "handle_0": PartKind.CUBOID}
     with pytest.raises(BadInputError, match=r"^mask cuboid_body_0: is already a cuboid body mask$"):
         studio.set_class("cuboid_body_0", MaskClass.CUBOID_BODY)
 
