@@ -1,6 +1,6 @@
 """Benchmark: the modeling stage (masks -> part graph) against ground truth.
 
-    python bench/bench_modeling.py [--count 90] [--seed 101] [--real ../shared/dev-real]
+    python bench/bench_modeling.py [--count 90] [--seed 101] [--real ../shared/dev-real] [--no-real] [--out DIR]
 
 Generates the fixed, seeded synthetic set `autosweep synth COUNT --seed SEED` (clutter
 included, in a temporary folder, not committed) and scores it with the evaluation kit
@@ -8,7 +8,9 @@ included, in a temporary folder, not committed) and scores it with the evaluatio
 given and estimated; then the real photos (`--real`, evaluation only: silhouette IoU
 against their masks); last, a whole warm `autosweep run --masks` on the sample mug, with
 its stages. Writes bench/results/modeling.json and prints the Markdown tables quoted in
-the README; the full reports land in bench/results/modeling-*/ (not committed).
+the README; the full reports land in bench/results/modeling-*/ (not committed). ``--out
+DIR`` writes both there instead (a trial run that leaves the committed results alone);
+``--no-real`` skips the real photos.
 """
 
 from __future__ import annotations
@@ -55,18 +57,27 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=90)
     ap.add_argument("--seed", type=int, default=101)
     ap.add_argument("--real", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "dev-real")
+    ap.add_argument("--no-real", action="store_true", help="skip the real photos")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=RESULTS,
+        help="where modeling.json and the reports go (default bench/results; another folder for a trial run)",
+    )
     args = ap.parse_args()
+    results = args.out
+    results.mkdir(parents=True, exist_ok=True)
     out: dict = {"set": f"autosweep synth {args.count} --seed {args.seed} --size 256"}
     with tempfile.TemporaryDirectory() as tmp:
         generate(SynthConfig(count=args.count, seed=args.seed, size=256), Path(tmp), progress=False)
         for mode, known in (("given", True), ("estimated", False)):
-            rep = evaluate(Path(tmp), RESULTS / f"modeling-{mode}", EvalConfig(known_camera=known), progress=False)
+            rep = evaluate(Path(tmp), results / f"modeling-{mode}", EvalConfig(known_camera=known), progress=False)
             out[mode] = rep["summary"]
-    if args.real.is_dir():
-        rep = evaluate(args.real, RESULTS / "modeling-real", EvalConfig(), progress=False)
+    if args.real.is_dir() and not args.no_real:
+        rep = evaluate(args.real, results / "modeling-real", EvalConfig(), progress=False)
         out["real"] = [{k: r.get(k) for k in ("scene", "status", "iou", "seconds", "parts")} for r in rep["rows"]]
     out["warm_run"] = warm_run()
-    (RESULTS / "modeling.json").write_text(json.dumps(out, indent=1) + "\n")
+    (results / "modeling.json").write_text(json.dumps(out, indent=1) + "\n")
     for mode in ("given", "estimated"):
         print(f"\nfocal {mode}:\n")
         print(
