@@ -62,7 +62,8 @@ class TrainConfig:
     #: the checkpoint of that step: a run cut short reproduced as it was.
     stop_after: int = 0
     #: Where the network trains: ``cpu``, ``cuda`` (GeoNet only, with a CUDA build of
-    #: torch; the pinned one is the CPU wheel), or ``auto`` (cuda where torch sees one).
+    #: torch; the pinned one is the CPU wheel), or ``auto`` (cuda where torch sees one,
+    #: for GeoNet; the cpu for the others).
     #: The checkpoint is the same file either way (its tensors on the CPU).
     device: str = "cpu"
 
@@ -151,7 +152,6 @@ class Job:
                 generator=gen,
                 worker_init_fn=_one_thread,
                 pin_memory=self.device != "cpu",
-                persistent_workers=False,
             )
             epoch += 1
 

@@ -121,7 +121,7 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
         job.net.load_state_dict(start["state_dict"])
         provenance["init"] = start["provenance"]
 
-    device = _device(cfg.device)
+    device = _device(cfg.device, cfg.task)
     job.to_device(device)
     provenance["device"] = device if device == "cpu" else f"{device} ({torch.cuda.get_device_name()})"
 
@@ -169,14 +169,15 @@ def _train(cfg: TrainConfig, *, progress: bool, command: str) -> dict:
     return metrics
 
 
-def _device(asked: str) -> str:
-    """``cpu`` or ``cuda`` for a config's ``device`` (``auto``: cuda where torch sees one)."""
+def _device(asked: str, task: str) -> str:
+    """``cpu`` or ``cuda`` for a config's ``device`` (``auto``: cuda where torch sees one
+    and the task trains there, GeoNet; see :meth:`TrainConfig.check`)."""
     import torch
 
-    if asked == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
     if asked == "cuda" and not torch.cuda.is_available():
         raise BadInputError("device", "cuda was asked for, but torch sees no GPU here")
+    if asked == "auto":
+        asked = "cuda" if task == "geonet" and torch.cuda.is_available() else "cpu"
     if asked == "cuda":
         # The convolutions' TF32 (cuDNN's default) and the matrix products' too.
         torch.backends.cuda.matmul.allow_tf32 = True
