@@ -585,7 +585,7 @@ _STRAIGHT_RELATIONS = (RelationKind.COAXIAL, RelationKind.PARALLEL)
 def _check_relations(graph: PartGraph) -> None:
     """Relations name existing parts, each once; coaxial and parallel parts have straight
     axes. Whether the geometry holds is the edits' check
-    (:func:`autosweep_cad.edit.tree.finish`), not a rule of the file."""
+    (:func:`autosweep_cad.graph.relations.check_relations`), not a rule of the file."""
     names = set(graph.names)
     for i, r in enumerate(graph.relations):
         where = f"relations[{i}].parts"

@@ -29,33 +29,30 @@ FLOOR_REL = COAXIAL_REL
 _UNTIE = "--set relations=[] unties them"
 
 
-def _check_coaxial(graph: PartGraph, where: str) -> None:
-    """Every coaxial relation's members straight, on their anchor's axis line."""
+def _check_coaxial(graph: PartGraph, where: str, size: float) -> None:
+    """Every coaxial relation's members straight, on their anchor's axis line (within
+    :data:`COAXIAL_REL` of the model's ``size``)."""
     import numpy as np
 
-    if not graph.relations:
-        return
-    pts = np.array([pt for p in graph.parts for pt in p.trajectory.points], dtype=float)
-    size = max(float(np.linalg.norm(np.ptp(pts, axis=0))), 1e-9)
     for r in graph.relations:
         if r.kind is not RelationKind.COAXIAL or not all(n in graph.names for n in r.parts):
             continue
         anchor = graph.part(r.parts[0])
-        untie = "(coaxial; --set relations=[] unties them)"
         for n in r.parts:
             if graph.part(n).trajectory.curve is not CurveKind.LINE:
                 raise PartGraphError(
-                    "relations", f"{where} bends '{n}', which shares its axis with '{anchor.name}' {untie}"
+                    "relations", f"{where} bends '{n}', which shares its axis with '{anchor.name}' (coaxial; {_UNTIE})"
                 )
-        a0, a1 = (np.asarray(anchor.trajectory.points[i], dtype=float) for i in (0, -1))
-        d = (a1 - a0) / max(float(np.linalg.norm(a1 - a0)), 1e-300)
+        a0 = np.asarray(anchor.trajectory.points[0], dtype=float)
+        d = _direction(anchor)
         for n in r.parts[1:]:
             q = np.asarray(graph.part(n).trajectory.points, dtype=float)[[0, -1]]
             off = (q - a0) - np.outer((q - a0) @ d, d)
-            e = (q[1] - q[0]) / max(float(np.linalg.norm(q[1] - q[0])), 1e-300)
+            e = _direction(graph.part(n))
             if float(np.linalg.norm(off, axis=1).max()) > COAXIAL_REL * size or 1 - abs(float(e @ d)) > COAXIAL_RAD:
                 raise PartGraphError(
-                    "relations", f"{where} takes '{n}' off the axis it shares with '{anchor.name}' {untie}"
+                    "relations",
+                    f"{where} takes '{n}' off the axis it shares with '{anchor.name}' (coaxial; {_UNTIE})",
                 )
 
 
@@ -79,10 +76,12 @@ def check_relations(graph: PartGraph, changed: Iterable[str], where: str) -> Non
     the last two, a member not in ``changed`` as the one the others are judged against."""
     import numpy as np
 
-    _check_coaxial(graph, where)
-    changed = set(changed)
+    if not graph.relations:
+        return
     pts = np.array([pt for p in graph.parts for pt in p.trajectory.points], dtype=float)
     size = max(float(np.linalg.norm(np.ptp(pts, axis=0))), 1e-9)
+    _check_coaxial(graph, where, size)
+    changed = set(changed)
     for r in graph.relations:
         if r.kind is RelationKind.COAXIAL or not all(n in graph.names for n in r.parts):
             continue

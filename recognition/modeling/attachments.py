@@ -204,15 +204,15 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
         pts3 = onto_plane(path2, pc[0], n, k)
         if np.any(pts3[:, 2] <= 0):
             continue
+        ends = _end_offsets(parent, pts3)
         if front:
-            ends = _end_offsets(parent, pts3)
             if deg and pts3[len(pts3) // 2][2] >= ends[0][0][2]:
                 continue  # this turn puts the handle behind its parent
             cost = sum(((d - r) / max(r, 1e-12)) ** 2 for _, _, d, r in ends)
         else:
             cost = (apex_asymmetry(pts3, pc[0], a) / APEX_ASYMMETRY_SD) ** 2 + (deg / SIDE_TURN_SD_DEG) ** 2
         along = (pts3 - pc[0]) @ a
-        reach = min(d / max(r, 1e-12) for _, _, d, r in _end_offsets(parent, pts3))
+        reach = min(d / max(r, 1e-12) for _, _, d, r in ends)
         key = (max(0.0, reach - BRIDGE_REACH), bool(along.min() < -slack or along.max() > length + slack), cost)
         if key < best_key:
             best, best_key = n, key
@@ -251,11 +251,7 @@ def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     sizes = swept.sizes / swept.sizes[1]
     sizes[0] = 1.0
     axis = bridged_to(parent, SweptAxis(swept.centres, swept.tangents, sizes))
-    t0 = axis.tangents[0]
-    v = plane_n - (plane_n @ t0) * t0
-    v /= np.linalg.norm(v)
-    side = 2 * r0 * float(swept.sizes[1])
-    rect = Rect3D(axis.centres[0], np.cross(v, -t0), v, side, side)
+    rect = Rect3D.square_across(axis.centres[0], axis.tangents[0], plane_n, 2 * r0 * float(swept.sizes[1]))
     return Fitted(body, PartKind.CUBOID, axis, plane_n, False, rect, parent=parent.body.name)
 
 

@@ -98,6 +98,15 @@ class Rect3D:
     def normal(self) -> np.ndarray:
         return np.cross(self.u, self.v)
 
+    @classmethod
+    def square_across(cls, centre: np.ndarray, tangent: np.ndarray, plane_n: np.ndarray, side: float) -> Rect3D:
+        """A square section of a bar at ``centre``, across its unit ``tangent`` there, one
+        side along the bar's plane normal ``plane_n`` (a bent bar's sections stay square
+        to the plane it bends in)."""
+        v = plane_n - (plane_n @ tangent) * tangent
+        v = v / np.linalg.norm(v)
+        return cls(centre, np.cross(v, -tangent), v, side, side)
+
 
 def mask_outline(mask: np.ndarray) -> np.ndarray:
     """Boundary points (n, 2) as (x, y) pixel coordinates of the mask's outer contour."""

@@ -97,11 +97,7 @@ def fit_side_view(
         return Fitted(body, PartKind.CYLINDER, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, straight, None)
     sizes = swept.sizes / swept.sizes[1]
     sizes[0] = 1.0
-    t0 = swept.tangents[0]
-    v = plane_n - (plane_n @ t0) * t0
-    v /= np.linalg.norm(v)
-    side = 2 * r0 * float(swept.sizes[1])
-    rect = Rect3D(swept.centres[0], np.cross(v, -t0), v, side, side)
+    rect = Rect3D.square_across(swept.centres[0], swept.tangents[0], plane_n, 2 * r0 * float(swept.sizes[1]))
     return Fitted(body, PartKind.CUBOID, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, rect)
 
 

@@ -357,11 +357,9 @@ def kept_ends(before: MaskSet, after: MaskSet, ends: Ends) -> Ends:
     """The stroked bodies' far ends whose body mask ``after`` still holds with the pixels
     it had ``before`` (a deleted, re-classed, painted or erased body takes its end with
     it: the strokes no longer describe that mask)."""
-    was = {i.name: i.mask for i in before.bodies}
-    now = {i.name: i.mask for i in after.bodies}
-    return tuple(
-        (name, px) for name, px in ends if name in was and name in now and np.array_equal(was[name], now[name])
-    )
+    changed = _changed_masks(before, after)
+    bodies = {i.name for i in after.bodies}
+    return tuple((name, px) for name, px in ends if name in bodies and name not in changed)
 
 
 def checked_edit(kind: object, text: object) -> Edit:

@@ -208,11 +208,14 @@ class Session:
             ends=dict(work.ends) or None,
         )
 
-    def _graph(self, fit: FittedParts, work: Work, size_mm: float) -> ModelingResult:
-        """The fitted parts as a graph ``size_mm`` across, ``work``'s number edits applied."""
+    def _graph(
+        self, fit: FittedParts, work: Work, size_mm: float, unedited: ModelingResult | None = None
+    ) -> ModelingResult:
+        """The fitted parts as a graph ``size_mm`` across, ``work``'s number edits applied
+        (``unedited``: that graph before the edits, where the caller has it already)."""
         from autosweep_cad.pipeline.studio.corrections import edited
 
-        return edited(graph_from_fit(fit, size_mm=size_mm, name=self.name), work.edits)
+        return edited(unedited or graph_from_fit(fit, size_mm=size_mm, name=self.name), work.edits)
 
     def _push(
         self,
@@ -222,15 +225,17 @@ class Session:
         fit: FittedParts | None = None,
         focal_from: str | None = None,
         dropped: tuple[tuple[str, str], ...] = (),
+        unedited: ModelingResult | None = None,
     ) -> Version:
         """Model, build and write ``work`` into a new version made current (after the
-        current one; the versions that an undo had left are dropped)."""
+        current one; the versions that an undo had left are dropped). ``unedited``: the
+        graph of ``fit`` at ``work``'s size before its number edits, where made already."""
         from autosweep_cad.pipeline.run import build_and_write
 
         t0 = time.perf_counter()
         if fit is None:
             fit, focal_from = self._fit(work)
-        result = self._graph(fit, work, work.size_mm)
+        result = self._graph(fit, work, work.size_mm, unedited)
         if focal_from is not None:
             result = replace(result, focal_from=focal_from)
         self._count += 1
@@ -294,24 +299,18 @@ class Session:
             ends = kept_ends(work.masks, masks, work.ends)
         new = replace(work, masks=masks, scores=scores, assign=pairs, edits=(), ends=ends)
         fit, focal_from = self._fit(new)
-        kept: tuple[tuple[str, str], ...] = ()
-        dropped = work.edits
+        after = graph_from_fit(fit, size_mm=work.size_mm, name=self.name)
         if work.edits:
             before = graph_from_fit(now.fit, size_mm=work.size_mm, name=self.name)
-            after = graph_from_fit(fit, size_mm=work.size_mm, name=self.name)
             kept, dropped = kept_edits(before, after, work.masks, masks, work.edits)
-        if kept:
-            try:
-                return self._push(
-                    replace(new, edits=kept),
-                    note,
-                    fit=fit,
-                    focal_from=focal_from,
-                    dropped=dropped,
-                )
-            except BadInputError:
-                pass  # an edit the new fit cannot take after all (a radius now too large): drop them all
-        return self._push(new, note, fit=fit, focal_from=focal_from, dropped=work.edits)
+            if kept:
+                try:
+                    return self._push(
+                        replace(new, edits=kept), note, fit=fit, focal_from=focal_from, dropped=dropped, unedited=after
+                    )
+                except BadInputError:
+                    pass  # an edit the new fit cannot take after all (a radius now too large): drop them all
+        return self._push(new, note, fit=fit, focal_from=focal_from, dropped=work.edits, unedited=after)
 
     def undo(self) -> Version:
         if not self.can_undo:
