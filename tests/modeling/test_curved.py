@@ -1,0 +1,115 @@
+"""Curved tubes: the plane of a curved axis read from the tube's widths."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autosweep_cad.graph import PartKind, load_graph
+from autosweep_cad.graph.camera import Intrinsics
+from recognition.masks import read_masks
+from recognition.modeling import model_from_masks
+from recognition.modeling.fitted import Fitted, tube_mesh
+from recognition.modeling.planes import constant_section_plane
+from recognition.modeling.sweep import SweptAxis
+from recognition.synth.engine import SynthConfig, write_scene
+
+K = Intrinsics.square(300.0, 256, 256)
+DEPTH = 330.0
+
+
+def _plane(tilt_deg: float, turn_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A plane's normal, tilted ``tilt_deg`` from facing the camera about a direction at
+    ``turn_deg`` in the image, and two unit directions in it."""
+    t, a = math.radians(tilt_deg), math.radians(turn_deg)
+    about = np.array([math.cos(a), math.sin(a), 0.0])
+    n = math.cos(t) * np.array([0.0, 0.0, -1.0]) + math.sin(t) * np.cross(about, [0.0, 0.0, -1.0])
+    e1 = about
+    e2 = np.cross(n, e1)
+    return n, e1, e2 / np.linalg.norm(e2)
+
+
+def _tube(n_e1_e2, radius: float, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mask of a tube along an arc (120 degrees of a 110 mm circle) in the given plane
+    through (0, 0, DEPTH) mm, and the arc's image: its sections ``radius`` times ``scales``."""
+    n, e1, e2 = n_e1_e2
+    phi = np.linspace(-math.pi / 3, math.pi / 3, len(scales))
+    centre = np.array([0.0, 0.0, DEPTH])
+    pts = centre + 110.0 * (np.outer(np.sin(phi), e1) + np.outer(1.0 - np.cos(phi), e2)) - 40.0 * e2
+    tang = np.gradient(pts, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    fitted = Fitted(None, PartKind.CYLINDER, SweptAxis(pts, tang, radius * scales), n, False, None)  # type: ignore[arg-type]
+    from recognition.raster import rasterize
+
+    v, f = tube_mesh(fitted)
+    return rasterize(v, f, K).hit, K.project(pts)
+
+
+def _depth_at_start(n_e1_e2) -> float:
+    """The depth (mm) of the arc's first point in :func:`_tube`."""
+    _, e1, e2 = n_e1_e2
+    phi = -math.pi / 3
+    return float(
+        (np.array([0.0, 0.0, DEPTH]) + 110.0 * (math.sin(phi) * e1 + (1.0 - math.cos(phi)) * e2) - 40.0 * e2)[2]
+    )
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    cos = abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v))
+    return math.degrees(math.acos(min(1.0, cos)))
+
+
+@pytest.mark.parametrize(("tilt", "turn"), [(0.0, 0.0), (35.0, 20.0), (50.0, 110.0)])
+def test_a_pipes_widths_give_its_plane(tilt, turn):
+    # A pipe of constant radius: the nearer parts are seen wider, and on a plane the
+    # width is linear in the ray, with the plane's normal as its coefficients. (The
+    # widths are read from a binary mask, to half a pixel: over this 25 px wide tube that
+    # is a few percent, and the plane comes out within about 10 degrees.)
+    plane = _plane(tilt, turn)
+    mask, path2 = _tube(plane, 14.0, np.ones(60))
+    n = constant_section_plane(path2, mask, K, np.eye(3))
+    assert n is not None and _angle(n, plane[0]) <= 12.0
+    # Its own profile's width at the start agrees with the reading.
+    seen = 2.0 * K.f * 14.0 / _depth_at_start(plane)
+    assert constant_section_plane(path2, mask, K, np.eye(3), start_width=seen) is not None
+
+
+def test_a_profile_of_the_wrong_size_refuses_the_constant_reading():
+    # A horn whose profile is its narrow end: its widths also read as a pipe running
+    # away from the camera, but that pipe would be seen far wider at the profile than
+    # the profile is.
+    plane = _plane(30.0, 60.0)
+    scales = np.linspace(0.35, 1.0, 60)
+    mask, path2 = _tube(plane, 16.0, scales)
+    seen = 2.0 * K.f * 16.0 * scales[0] / _depth_at_start(plane)
+    assert constant_section_plane(path2, mask, K, np.eye(3), start_width=seen) is None
+
+
+def _camera_normal(graph, part) -> np.ndarray:
+    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
+
+
+@pytest.mark.parametrize("seed", [0, 9])
+def test_a_bent_pipe_seen_from_the_side_lies_in_its_true_plane(tmp_path: Path, seed):
+    # No profile is seen, and the planes tried before turned about the chord of the
+    # camera-facing lift, which puts both ends at one depth: here 31 and 75 degrees off
+    # the true plane, with 3D errors of 9.8% and 5.9%. The widths give the plane itself
+    # (3 degrees off on both; 3D errors 0.7% and 1.2%).
+    from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
+    from autosweep_cad.pipeline.run import trajectory_classifier
+
+    write_scene(SynthConfig(count=1, seed=seed, size=256, families=("bent_pipe",), clutter=False), 0, tmp_path)
+    d = tmp_path / "scene_000000"
+    truth = load_graph(d / "parts.json")
+    assert truth.camera is not None
+    masks = read_masks(d / "masks")
+    assert [i.cls.value for i in masks.instances] == ["cylinder_body"]
+    graph = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier()).graph
+    (part,) = graph.parts
+    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(graph, part)) <= 10.0
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    assert chamfer_error(graph, pts, np.random.default_rng(0)) <= 0.015
