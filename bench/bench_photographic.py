@@ -1,11 +1,12 @@
 """Benchmark: recognition on photographic scenes and on real photos (issue 15).
 
-    python bench/bench_photographic.py [--geonet PATH] [--tag NAME] [--count 200] [--seed 9000]
-                                       [--default-count 200] [--real ../shared/dev-real]
-                                       [--wild ../shared/dev-wild]
+    python bench/bench_photographic.py [--geonet PATH] [--no-objectness] [--tag NAME] [--count 200]
+                                       [--seed 9000] [--default-count 200] [--data DIR]
+                                       [--real ../shared/dev-real] [--wild ../shared/dev-wild]
 
 Scores one GeoNet checkpoint (default: the shipped one; ``--geonet`` another, e.g. the
-previous release's, to put the two side by side), with the shipped refinement, on:
+previous release's, to put the two side by side), with the shipped refinement and
+objectness model (``--no-objectness``: without it, as before issue 15's objectness), on:
 
 1. held-out photographic scenes (``autosweep synth COUNT --seed SEED --style
    photographic``, a seed no network saw; needs the photo library): mean mask IoU,
@@ -19,7 +20,8 @@ previous release's, to put the two side by side), with the shipped refinement, o
    and a contact sheet of the tinted masks beside the model's overlay, to judge by eye;
    written to bench/results/recognition-wild/ and never committed (the photos are not ours).
 
-Writes bench/results/photographic[-TAG].json and prints the Markdown rows the README quotes.
+The generated sets go to a temporary folder, or to ``--data DIR``, where they are kept
+for the next run. Writes bench/results/photographic[-TAG].json and prints the Markdown rows the README quotes.
 """
 
 from __future__ import annotations
@@ -134,7 +136,11 @@ def wild_photos(wild: Path, seg: Segmenter, tmp: Path, sheet: Path) -> list[dict
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--geonet", type=Path, default=None, help="GeoNet checkpoint (default: the shipped one)")
+    ap.add_argument("--no-objectness", action="store_true", help="keep every instance the network finds")
     ap.add_argument("--tag", default="", help="suffix of the result file (e.g. previous)")
+    ap.add_argument(
+        "--data", type=Path, default=None, help="keep the generated sets here (default: a temporary folder)"
+    )
     ap.add_argument("--count", type=int, default=200)
     ap.add_argument("--seed", type=int, default=9000)
     ap.add_argument("--default-count", type=int, default=200)
@@ -142,22 +148,23 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "dev-real")
     ap.add_argument("--wild", type=Path, default=ROOT.parent / "shared" / "dev-wild")
     args = ap.parse_args()
-    seg = Segmenter(geonet=args.geonet)
+    seg = Segmenter(geonet=args.geonet, objectness=False if args.no_objectness else None)
     tag = f"-{args.tag}" if args.tag else ""
-    out: dict = {"geonet": str(args.geonet or "shipped")}
+    out: dict = {"geonet": str(args.geonet or "shipped"), "objectness": not args.no_objectness}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        sets = args.data or tmp
         if args.count:
             cfg = SynthConfig(args.count, args.seed, style="photographic", photos=str(args.photos))
             out["photographic"] = {
                 "set": f"autosweep synth {args.count} --seed {args.seed} --style photographic",
-                **score_set(_scenes(cfg, tmp / "photo"), seg),
+                **score_set(_scenes(cfg, sets / f"photo_{args.count}_{args.seed}"), seg),
             }
         if args.default_count:
             cfg = SynthConfig(args.default_count, 3000)
             out["default"] = {
                 "set": f"autosweep synth {args.default_count} --seed 3000",
-                **score_set(_scenes(cfg, tmp / "default"), seg),
+                **score_set(_scenes(cfg, sets / f"default_{args.default_count}_3000"), seg),
             }
         if args.real.is_dir():
             out["real"] = real_photos(args.real, seg, tmp / "real")

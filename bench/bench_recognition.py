@@ -124,6 +124,8 @@ def real_photos(real: Path, out: Path) -> list[dict]:
     return rows
 
 
+SHIPPED = "refined, objectness (shipped)"
+
 _PEAK = """
 import resource, sys, numpy as np, torch
 sys.path.insert(0, {root!r})
@@ -197,7 +199,13 @@ def main() -> None:
         tmp = Path(tmp)
         generate(SynthConfig(count=args.count, seed=args.seed, size=256), tmp / "set", progress=False)
         scenes = sorted(p for p in (tmp / "set").glob("scene_*") if (p / "scene.json").is_file())
-        variants = {"stage 1 only": Segmenter(refine=False), "refined: prob + edge + contour (shipped)": Segmenter()}
+        # The ablation's rows keep every instance the network finds; the shipped row adds
+        # the objectness test (recognition/vision/objectness.py).
+        variants = {
+            "stage 1 only": Segmenter(refine=False),
+            "refined: prob + edge + contour": Segmenter(objectness=False),
+            SHIPPED: Segmenter(),
+        }
         for name, label in (
             ("refine_prob", "refined: prob only"),
             ("refine_edge", "refined: prob + edge"),
@@ -205,7 +213,7 @@ def main() -> None:
         ):
             ckpt = args.ablation / name / "refine.pt"
             if ckpt.is_file():
-                variants[label] = Segmenter(refine=ckpt)
+                variants[label] = Segmenter(refine=ckpt, objectness=False)
         out["masks"] = {label: score_set(scenes, seg) for label, seg in variants.items()}
         out["trajectory"] = trajectory_accuracy(scenes)
         if args.trajectory_count:
@@ -222,7 +230,7 @@ def main() -> None:
             busy = sorted(p for p in (tmp / "busy").glob("scene_*") if (p / "scene.json").is_file())
             out["busy"] = {
                 "set": f"autosweep synth {args.busy_count} --seed {seed} --size 256 --busy",
-                **score_set(busy, variants["refined: prob + edge + contour (shipped)"]),
+                **score_set(busy, variants[SHIPPED]),
             }
         if args.real.is_dir():
             out["real"] = real_photos(args.real, RESULTS / "recognition-real")

@@ -31,6 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from logistic import auc, fit, predict
 
 from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.pipeline.confidence import MODEL_FEATURES, PART_FEATURES, model_features, part_features
@@ -43,7 +46,6 @@ from recognition.synth.engine import SynthConfig, generate
 
 PART_GOOD_IOU = 0.7
 MODEL_GOOD_IOU = 0.8
-RIDGE = 1e-2
 
 
 def _truth(scene: Path) -> dict[str, np.ndarray]:
@@ -82,38 +84,10 @@ def _rows(folder: Path) -> tuple[list, list]:
     return part_rows, models
 
 
-def _fit(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Ridge-regularized logistic regression by Newton's method: [bias, weights...]."""
-    a = np.column_stack([np.ones(len(x)), x])
-    w = np.zeros(a.shape[1])
-    for _ in range(50):
-        p = 1 / (1 + np.exp(-(a @ w)))
-        grad = a.T @ (p - y) + RIDGE * np.r_[0, w[1:]]
-        hess = (a * (p * (1 - p))[:, None]).T @ a + RIDGE * np.diag(np.r_[0, np.ones(len(w) - 1)])
-        step = np.linalg.solve(hess, grad)
-        w -= step
-        if np.abs(step).max() < 1e-9:
-            break
-    return w
-
-
-def _auc(score: np.ndarray, good: np.ndarray) -> float:
-    """Area under the ROC curve: the chance a good one outscores a bad one (ties half)."""
-    pos, neg = score[good], score[~good]
-    if not len(pos) or not len(neg):
-        return float("nan")
-    wins = (pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
-    return float(wins / (len(pos) * len(neg)))
-
-
-def _predict(w: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return 1 / (1 + np.exp(-(w[0] + x @ w[1:])))
-
-
 def _model_x(models: list, wp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     xs, ys = [], []
     for sil, masks, sources, feats, good in models:
-        parts = {n: float(_predict(wp, np.array([[f[k] for k in PART_FEATURES]]))[0]) for n, f in feats.items()}
+        parts = {n: float(predict(wp, np.array([[f[k] for k in PART_FEATURES]]))[0]) for n, f in feats.items()}
         mf = model_features(masks, parts, sources, sil)
         xs.append([mf[k] for k in MODEL_FEATURES])
         ys.append(good)
@@ -140,23 +114,23 @@ def main() -> None:
             sets[name] = (rows[0][0] + rows[1][0], rows[0][1] + rows[1][1])
     px = np.array([[f[k] for k in PART_FEATURES] for f, _ in sets["calibration"][0]], float)
     py = np.array([g for _, g in sets["calibration"][0]], bool)
-    wp = _fit(px, py.astype(float))
+    wp = fit(px, py.astype(float))
     mx, my = _model_x(sets["calibration"][1], wp)
-    wm = _fit(mx, my.astype(float))
+    wm = fit(mx, my.astype(float))
     report = {}
     for name, (prow, models) in sets.items():
         x = np.array([[f[k] for k in PART_FEATURES] for f, _ in prow], float)
         y = np.array([g for _, g in prow], bool)
         mxs, mys = _model_x(models, wp)
-        pp, pm = _predict(wp, x), _predict(wm, mxs)
+        pp, pm = predict(wp, x), predict(wm, mxs)
         report[name] = {
             "parts": len(y),
             "parts_good": int(y.sum()),
-            "part_auc": round(_auc(pp, y), 3),
+            "part_auc": round(auc(pp, y), 3),
             "part_brier": round(float(np.mean((pp - y) ** 2)), 3),
             "models": len(mys),
             "models_good": int(mys.sum()),
-            "model_auc": round(_auc(pm, mys), 3),
+            "model_auc": round(auc(pm, mys), 3),
             "model_brier": round(float(np.mean((pm - mys) ** 2)), 3),
             "low_confidence_share_of_bad": round(float(np.mean(pm[~mys] < 0.5)), 3) if (~mys).any() else None,
             "low_confidence_share_of_good": round(float(np.mean(pm[mys] < 0.5)), 3) if mys.any() else None,

@@ -20,8 +20,9 @@ import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet, largest_piece
+from recognition.vision.objectness import Objectness, proposal_features, shipped_objectness
 
-__all__ = ["MAX_MASK_SIDE", "Segmentation", "Segmenter"]
+__all__ = ["MAX_MASK_SIDE", "Proposals", "Segmentation", "Segmenter"]
 
 #: Masks are refined at most at this longer side and scaled up to the photo beyond it
 #: (stage 1 sees 256 px; the modeling stage works at 512 px).
@@ -45,6 +46,20 @@ BOX_MARGIN = 0.15
 #: validation scenes (`python bench/calibrate_box.py`: best balanced accuracy, 92.7% of
 #: the boxes around objects kept, 91.3% of those on background refused), never on real photos.
 BOX_MIN_SCORE = 0.15
+
+
+@dataclass(frozen=True)
+class Proposals:
+    """One photo's refined instances before the objectness test and the layer rules."""
+
+    #: (class, score, refined probability at the working resolution)
+    probs: list[tuple[MaskClass, float, np.ndarray]]
+    #: the photo at the working resolution (H, W, 3) uint8, and its edge and contour maps
+    work: np.ndarray
+    maps: dict[str, np.ndarray] | None
+    #: the photo's (H, W)
+    shape: tuple[int, int]
+    seconds: dict[str, float]
 
 
 @dataclass(frozen=True)
@@ -72,7 +87,10 @@ class Segmenter:
 
     ``geonet`` / ``refine``: checkpoint paths (default: the shipped weights, checked
     against their checksums); ``refine=False`` skips stage 2. ``min_score``: the least
-    confidence of an instance kept; ``box_min_score``: of a box prompt's best body.
+    confidence of an instance kept; ``box_min_score``: of a box prompt's best body;
+    ``objectness``: the model that drops instances on the background (default: the
+    shipped one, :mod:`recognition.vision.objectness`, when there is a refinement;
+    False: keep them all).
     """
 
     def __init__(
@@ -83,6 +101,7 @@ class Segmenter:
         threads: int | None = None,
         min_score: float = MIN_SCORE,
         box_min_score: float = BOX_MIN_SCORE,
+        objectness: Objectness | Literal[False] | None = None,
     ):
         import torch
 
@@ -96,6 +115,9 @@ class Segmenter:
             torch.set_num_threads(threads)
         self.min_score = min_score
         self.box_min_score = box_min_score
+        # The objectness model weighs refined masks; without the refinement it is left out.
+        default = shipped_objectness() if refine is not False else None
+        self.objectness = None if objectness is False else objectness or default
         data = load_checkpoint(geonet or shipped("geonet.pt"), GEONET_FORMAT)
         self.net = GeoNet(GeoNetConfig.from_dict(data["config"]))
         self.net.load_state_dict(data["state_dict"])
@@ -145,7 +167,10 @@ class Segmenter:
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         return int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side))
 
-    def __call__(self, image: np.ndarray) -> Segmentation:
+    def proposals(self, image: np.ndarray) -> Proposals:
+        """Stage 1 (with its second look at a small object) and the refinement: every
+        instance above ``min_score`` as ``(class, score, refined probability)`` at the
+        working resolution, before the objectness test and the layer rules."""
         import cv2
 
         from recognition.vision.instances import heads_to_instances
@@ -166,7 +191,7 @@ class Segmenter:
         t1 = time.perf_counter()
         work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
         wh, ww = work.shape[:2]
-        maps = image_maps(work) if self.refiner is not None else None
+        maps = image_maps(work) if self.refiner is not None or self.objectness is not None else None
         if box is not None:
             # From the crop's network grid to the working image.
             gh, gw = found[0][3].shape if found else (1, 1)
@@ -188,11 +213,29 @@ class Segmenter:
                 p = refine_mask(self.refiner, p, maps)
             probs.append((cls, score, p))
         t2 = time.perf_counter()
-        masks, scores = _finish(probs, (wh, ww), (h, w))
-        t3 = time.perf_counter()
+        return Proposals(probs, work, maps, (h, w), {"segment": t1 - t0, "refine": t2 - t1})
+
+    def __call__(self, image: np.ndarray) -> Segmentation:
+        found = self.proposals(image)
+        t0 = time.perf_counter()
+        probs = found.probs
+        if self.objectness is not None and probs:
+            assert found.maps is not None  # made whenever there is an objectness model
+            feats = proposal_features(probs, found.work, found.maps)
+            probs = [
+                p for p, f in zip(probs, feats, strict=True) if f and self.objectness(f) >= self.objectness.threshold
+            ]
+        return self.finish(found, probs, {"objectness": time.perf_counter() - t0})
+
+    @staticmethod
+    def finish(found: Proposals, probs: list, seconds: dict[str, float] | None = None) -> Segmentation:
+        """The masks of the kept ``probs`` of ``found``: the layer rules applied, scaled to
+        the photo and numbered. Raises NothingFoundError when no body is left."""
+        t0 = time.perf_counter()
+        masks, scores = _finish(probs, found.work.shape[:2], found.shape)
         if not any(i.cls.is_body for i in masks.instances):
             raise NothingFoundError("photo", "no part found")
-        return Segmentation(masks, scores, {"segment": t1 - t0, "refine": t2 - t1, "masks": t3 - t2})
+        return Segmentation(masks, scores, {**found.seconds, **(seconds or {}), "masks": time.perf_counter() - t0})
 
     def in_box(self, image: np.ndarray, box: Box) -> Segmentation:
         """The object inside ``box`` (photo pixels, inside the photo) of a photo (H, W, 3)
