@@ -18,7 +18,7 @@ from recognition.modeling import axis as axis_mod
 from recognition.modeling.axis import pixel_axes
 from recognition.modeling.fitted import Fitted
 from recognition.modeling.options import ModelingOptions
-from recognition.modeling.planes import image_step, onto_plane
+from recognition.modeling.planes import PLANE_GRAZE_DEG, image_step, onto_plane, path_widths
 from recognition.modeling.profile_fit import (
     Rect3D,
 )
@@ -219,10 +219,121 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
     return best
 
 
+#: Turns (degrees) of the plane through the parent's axis in which a part is checked for
+#: leaving its parent (:func:`leaves_parent`).
+LEAVE_TURNS_DEG = tuple(range(-80, 81, 10))
+#: The tapered-tube reading of a spout's widths (:func:`tapered_plane`): the turns tried
+#: (degrees) ...
+TAPER_TURNS_DEG = tuple(range(-85, 86))
+#: ... the points its image path is resampled to, where the mask's width is read ...
+TAPER_SAMPLES = 160
+#: ... the share of the path left out at each end (the parent's rim, the open end) ...
+TAPER_TRIM = 0.05
+#: ... the range of the section's change along the path (end over start, less one) that
+#: a plane may give it (a spout narrows towards its end; the generated ones to 0.5-0.9
+#: of their start) ...
+TAPER_RANGE = (-0.6, 0.1)
+#: ... and the relative RMS of the widths' fit beyond which the reading is not trusted
+#: (on generated taps, 0.015-0.042 where it held; 0.2 and more on torn masks).
+TAPER_RESIDUAL = 0.06
+
+
+def _axis_frame(parent: Fitted) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """A round parent's unit axis, and the unit normals (square to it) of the plane
+    through it that faces the camera and of the plane a quarter turn from that one; None
+    for a parent that is not round or has no length."""
+    pc = parent.swept.centres
+    a = pc[-1] - pc[0]
+    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12:
+        return None
+    a = a / np.linalg.norm(a)
+    ref = parent.ref - (parent.ref @ a) * a
+    if np.linalg.norm(ref) < 1e-12:
+        return None
+    ref = ref / np.linalg.norm(ref)
+    return a, ref, np.cross(a, ref)
+
+
+def _turned(ref: np.ndarray, side: np.ndarray, deg: float) -> np.ndarray:
+    t = math.radians(deg)
+    return math.cos(t) * ref + math.sin(t) * side
+
+
+def leaves_parent(parent: Fitted, path2: np.ndarray, k: Intrinsics) -> bool:
+    """Whether the profile-less part along ``path2`` leaves its parent (a kettle's or a
+    tap's spout) rather than hanging from it in an arc (a mug's handle): in every plane
+    through the parent's axis that lifts it, its far end lies more than
+    :data:`BRIDGE_REACH` radii from the axis, where a handle comes back to the body (on
+    generated mugs, at most 1.3 radii in the nearest plane; taps' spouts, 2.6 and more).
+    Such a part has no arc whose symmetry :func:`apex_asymmetry` could read. (Asking also
+    that its outermost point be one of its ends was tried and dropped: a spout that bends
+    down past its outermost point, or a wrong plane's lift, gives it an apex.)"""
+    frame = _axis_frame(parent)
+    if frame is None:
+        return False
+    _, ref, side = frame
+    origin = parent.swept.centres[0]
+    lifted = 0
+    for deg in LEAVE_TURNS_DEG:
+        n = _turned(ref, side, deg)
+        pts3 = onto_plane(path2, origin, n, k)
+        if np.any(pts3[:, 2] <= 0) or not np.all(np.isfinite(pts3)):
+            continue
+        lifted += 1
+        far = max(d / max(r, 1e-12) for _, _, d, r in _end_offsets(parent, pts3))
+        if far <= BRIDGE_REACH:
+            return False
+    return lifted > 0
+
+
+def tapered_plane(parent: Fitted, path2: np.ndarray, mask: np.ndarray, k: Intrinsics) -> np.ndarray | None:
+    """The normal of the plane through the parent's axis in which a round tube whose
+    radius changes linearly along its length has the mask's widths across ``path2``;
+    None where no turn explains them (:data:`TAPER_RESIDUAL`, :data:`TAPER_RANGE`).
+
+    A round section of radius ``r`` at the point seen along the ray ``q`` of the plane
+    ``n.X = d`` is seen ``2 f r (n.q) / d`` wide (see
+    :func:`recognition.modeling.planes.constant_section_plane`, whose constant radius a
+    spout's taper breaks). With ``r = r0 (1 + c u)``, ``u`` the share of the 3D length
+    that the plane gives the path, the widths are linear in ``(n.q, u n.q)``: for each
+    turn a least-squares fit, and the turn that fits best is taken."""
+    frame = _axis_frame(parent)
+    if frame is None or len(path2) < 4:
+        return None
+    _, ref, side = frame
+    path2 = axis_mod.resample(path2, TAPER_SAMPLES)
+    w, q = path_widths(path2, mask, k), k.ray(path2)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path2, axis=0), axis=1))])
+    keep = np.isfinite(w) & (s >= TAPER_TRIM * s[-1]) & (s <= (1 - TAPER_TRIM) * s[-1])
+    if keep.sum() < 8:
+        return None
+    graze = math.sin(math.radians(PLANE_GRAZE_DEG)) * np.linalg.norm(q, axis=1)
+    best, best_res = None, TAPER_RESIDUAL
+    for deg in TAPER_TURNS_DEG:
+        n = _turned(ref, side, deg)
+        n = n if float(np.median(q @ n)) > 0 else -n
+        inv_depth = q @ n
+        if np.any(inv_depth < graze):
+            continue
+        pts3 = onto_plane(path2, parent.swept.centres[0], n, k)
+        s3 = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts3, axis=0), axis=1))])
+        u = s3 / max(float(s3[-1]), 1e-12)
+        design = np.column_stack([inv_depth, inv_depth * u])[keep]
+        x = np.linalg.lstsq(design, w[keep], rcond=None)[0]
+        if x[0] <= 0 or not TAPER_RANGE[0] <= x[1] / x[0] <= TAPER_RANGE[1]:
+            continue
+        res = float(np.sqrt(np.mean((design @ x - w[keep]) ** 2)) / np.mean(w[keep]))
+        if res < best_res:
+            best, best_res = n, res
+    return best
+
+
 def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     """A profile-less body: its skeleton lifted onto a plane through the parent's axis
-    (:func:`handle_plane`), swept round, or square for a cuboid body mask (a bar handle,
-    or the studio's "this handle is a cuboid"), its side the mask's width."""
+    (:func:`tapered_plane` for a part that leaves its parent, :func:`leaves_parent`; else,
+    or where the widths tell nothing, :func:`handle_plane`), swept round, or square for a
+    cuboid body mask (a bar handle, or the studio's "this handle is a cuboid"), its side
+    the mask's width."""
     pc = parent.swept.centres
     parent2 = k.project(pc)
     # Start the skeleton at its end nearest the parent's axis.
@@ -230,7 +341,11 @@ def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     if len(path2) < 4:
         return None
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
-    plane_n = handle_plane(body, parent, path2, k)
+    # A part that leaves its parent (a spout) has no arc whose symmetry tells its plane:
+    # its widths, those of a tapering tube, do.
+    plane_n = tapered_plane(parent, path2, body.mask, k) if leaves_parent(parent, path2, k) else None
+    if plane_n is None:
+        plane_n = handle_plane(body, parent, path2, k)
     pts3 = onto_plane(path2, pc[0], plane_n, k)
     # Radius: half the mask width at the middle of the path, as a circle at that depth.
     mid = len(path2) // 2

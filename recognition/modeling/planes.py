@@ -119,6 +119,21 @@ CONSTANT_START_RATIO = 1.25
 CONSTANT_PROFILE_MIN_RATIO = 1.25
 
 
+def path_widths(path2: np.ndarray, mask: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """The mask's width across the image path ``path2`` (m, 2) at each of its points, as a
+    sphere's at the image's centre would be seen; NaN off the mask."""
+    m = len(path2)
+    idx = np.arange(m)
+    d2 = path2[np.minimum(idx + 2, m - 1)] - path2[np.maximum(idx - 2, 0)]
+    d2 /= np.maximum(np.linalg.norm(d2, axis=1), 1e-12)[:, None]
+    across = np.column_stack([-d2[:, 1], d2[:, 0]])
+    neg, pos = mask_runs(mask, path2, across)
+    q = k.ray(path2)
+    # Off the image's centre a sphere is seen stretched along the radial direction, by
+    # 1/cos of its angle off the optical axis: across the path, by this factor.
+    return (pos - neg) / np.sqrt(1.0 + np.sum(across * q[:, :2], axis=1) ** 2)
+
+
 def constant_section_plane(
     path2: np.ndarray, mask: np.ndarray, k: Intrinsics, basis: np.ndarray, start_width: float | None = None
 ) -> np.ndarray | None:
@@ -140,15 +155,8 @@ def constant_section_plane(
     m = len(path2)
     if m < 8:
         return None
-    idx = np.arange(m)
-    d2 = path2[np.minimum(idx + 2, m - 1)] - path2[np.maximum(idx - 2, 0)]
-    d2 /= np.maximum(np.linalg.norm(d2, axis=1), 1e-12)[:, None]
-    across = np.column_stack([-d2[:, 1], d2[:, 0]])
-    neg, pos = mask_runs(mask, path2, across)
     q = k.ray(path2)
-    # Off the image's centre a sphere is seen stretched along the radial direction, by
-    # 1/cos of its angle off the optical axis: across the path, by this factor.
-    w = (pos - neg) / np.sqrt(1.0 + np.sum(across * q[:, :2], axis=1) ** 2)
+    w = path_widths(path2, mask, k)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path2, axis=0), axis=1))])
     keep = np.isfinite(w) & (s >= CONSTANT_TRIM * s[-1]) & (s <= (1 - CONSTANT_TRIM) * s[-1])
     if keep.sum() < 8:
