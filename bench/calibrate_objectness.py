@@ -17,7 +17,9 @@ scene's truth as the false-parts metric counts it: on an object when at least ha
 pixels lie on a true instance. A logistic model (``bench/logistic.py``) is fitted on the
 fitting sets. On the held-out sets every threshold of a grid is scored the way the
 benchmarks score (mean mask IoU, AP, false parts per photo); the threshold with the best
-mean IoU averaged over the two held-out sets is shipped. The real photos are never used.
+mean IoU averaged over the two held-out sets, among those that leave the default-style
+set's mean IoU and AP@0.7 no lower than the network alone, is shipped. The real photos
+are never used.
 
 Writes ``recognition/vision/objectness.json`` (weights, threshold, provenance) and
 ``bench/results/objectness.json`` (the grid), and prints the table the README quotes.
@@ -122,6 +124,20 @@ def _held_out(seg: Segmenter, scenes: list[Path], model: Objectness) -> tuple[di
     return summary, np.array(raw), np.array(obj), np.array(lab, bool)
 
 
+def _choose(grids: dict) -> float:
+    """The threshold with the best mean IoU averaged over the held-out sets, among those
+    that leave the default-style set's mean IoU and AP@0.7 no lower than the network
+    alone gives (issue 15: the default style no worse than before)."""
+    alone = grids["held_out_default"][0.0]
+    allowed = [
+        t
+        for t in THRESHOLDS
+        if grids["held_out_default"][t]["iou_mean"] >= alone["iou_mean"]
+        and grids["held_out_default"][t]["ap70_mean"] >= alone["ap70_mean"]
+    ]
+    return max(allowed, key=lambda t: (np.mean([g[t]["iou_mean"] for g in grids.values()]), t))
+
+
 def _commit() -> str:
     run = lambda *a: subprocess.run(["git", *a], capture_output=True, text=True, cwd=ROOT).stdout.strip()  # noqa: E731
     dirty = run("status", "--porcelain", "--", "recognition", "autosweep_cad")
@@ -152,7 +168,7 @@ def main() -> None:
             "auc_objectness": round(auc(obj, lab), 4),
             "by_threshold": {str(t): g for t, g in grid.items()},
         }
-    best = max(THRESHOLDS, key=lambda t: (np.mean([g[t]["iou_mean"] for g in grids.values()]), t))
+    best = _choose(grids)
     report["threshold"] = best
     shipped = {
         "provenance": {
@@ -161,7 +177,9 @@ def main() -> None:
             "fit_sets": [_describe(s) for s in FIT_SETS.values()],
             "held_out_sets": [_describe(s) for s in HELD_OUT_SETS.values()],
             "label": f"an instance is on an object when >= {ON_OBJECT} of its pixels lie on a true instance",
-            "threshold": "the best mean mask IoU averaged over the held-out sets, of " + str(list(THRESHOLDS)),
+            "threshold": "the best mean mask IoU averaged over the held-out sets, of "
+            + str(list(THRESHOLDS))
+            + ", among those leaving the held-out default set's mean IoU and AP@0.7 no lower than at 0",
             "held_out": {
                 n: {k: v for k, v in r.items() if k != "by_threshold"} for n, r in report.items() if n in grids
             },

@@ -28,7 +28,9 @@ resolution (:data:`FEATURES`):
   leftover background is ragged);
 - ``profile`` and ``cuboid``: the instance's class;
 - ``partner``: how much of an instance of the other layer it shares (a body holding its
-  profile, a profile on its body).
+  profile, a profile on its body);
+- ``beside``: the share of its ring on other bodies (a handle or a spout, which has no
+  profile of its own, is held by the body it joins).
 
 A logistic model of these is fitted on held-out synthetic scenes, default and
 photographic (``python bench/calibrate_objectness.py``; never on the real photos), and
@@ -64,6 +66,7 @@ FEATURES = (
     "profile",
     "cuboid",
     "partner",
+    "beside",
 )
 #: The ring around a mask is this share of the square root of its area wide (at least
 #: 2 px): wide enough to see what surrounds a small part, narrow enough to stay near it.
@@ -129,11 +132,12 @@ def instance_features(
     others: Sequence[np.ndarray],
     lab: np.ndarray,
     maps: dict[str, np.ndarray],
+    bodies: Sequence[np.ndarray] = (),
 ) -> dict[str, float] | None:
     """One refined instance's evidence (:data:`FEATURES`), or None when its mask is empty.
 
     ``prob`` (H, W): its refined probability at the working resolution; ``others``: the
-    masks of the other layer's instances; ``lab``: the working image in CIELAB, float32;
+    masks of the other layer's instances; ``bodies``: those of the other bodies; ``lab``: the working image in CIELAB, float32;
     ``maps``: :func:`~recognition.vision.refine.image_maps` of the working image."""
     mask = prob >= 0.5
     area = int(mask.sum())
@@ -166,7 +170,15 @@ def instance_features(
         "profile": float(cls_is_profile),
         "cuboid": float(cls_is_cuboid),
         "partner": _partner(mask, others, cls_is_profile),
+        "beside": _beside(ring, [b[y0:y1, x0:x1] for b in bodies]),
     }
+
+
+def _beside(ring: np.ndarray, bodies: Sequence[np.ndarray]) -> float:
+    if not ring.any() or not bodies:
+        return 0.0
+    held = np.logical_or.reduce(list(bodies)) & ring
+    return float(held.sum() / ring.sum())
 
 
 def proposal_features(
@@ -179,9 +191,10 @@ def proposal_features(
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
     masks = [p >= 0.5 for _, _, p in probs]
     out = []
-    for c, s, p in probs:
+    for k, (c, s, p) in enumerate(probs):
         others = [o for (oc, _, _), o in zip(probs, masks, strict=True) if oc.is_body == (not c.is_body)]
-        out.append(instance_features(not c.is_body, not c.is_cylinder, s, p, others, lab, maps))
+        bodies = [o for j, ((oc, _, _), o) in enumerate(zip(probs, masks, strict=True)) if oc.is_body and j != k]
+        out.append(instance_features(not c.is_body, not c.is_cylinder, s, p, others, lab, maps, bodies))
     return out
 
 

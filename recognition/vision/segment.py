@@ -239,8 +239,8 @@ class Segmenter:
 
     def in_box(self, image: np.ndarray, box: Box) -> Segmentation:
         """The object inside ``box`` (photo pixels, inside the photo) of a photo (H, W, 3)
-        uint8: full-size masks of the instances that lie mostly inside it, clipped to it
-        (:meth:`MaskSet.within`). Raises NothingFoundError when no body is left, or when
+        uint8, without the objectness test: full-size masks of the instances that lie
+        mostly inside it, clipped to it (:meth:`MaskSet.within`). Raises NothingFoundError when no body is left, or when
         none scores ``box_min_score``.
 
         The crop around the box is segmented as a photo of its own, so the network sees
@@ -251,7 +251,12 @@ class Segmenter:
         pad = round(BOX_MARGIN * max(box.width, box.height))
         x0, y0 = max(0, box.x0 - pad), max(0, box.y0 - pad)
         x1, y1 = min(w, box.x1 + pad), min(h, box.y1 + pad)
-        seg = self(np.ascontiguousarray(image[y0:y1, x0:x1]))
+        # The box is the user's word on where the object is: the objectness test, which
+        # looks for background in a whole photo, is left out (BOX_MIN_SCORE was chosen
+        # on such crops without it, and a crop's parts come out smaller and less sure:
+        # the sample mug's handle scores 0.38 in its box against 0.71 in the photo).
+        found = self.proposals(np.ascontiguousarray(image[y0:y1, x0:x1]))
+        seg = self.finish(found, found.probs)
         pasted = []
         for inst in seg.masks.instances:
             full = np.zeros((h, w), dtype=bool)

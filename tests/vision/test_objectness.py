@@ -47,6 +47,17 @@ def test_a_profile_on_its_body_is_its_partner():
     assert profile["profile"] == 1.0
 
 
+def test_a_handle_is_held_by_the_body_it_joins():
+    rgb, disc, table = _scene()
+    yy, xx = np.mgrid[:128, :128]
+    handle = ((np.abs(yy - 70) < 8) & (xx >= 100) & (xx < 110)).astype(np.float32)
+    probs = [(MaskClass.CYLINDER_BODY, 0.6, disc), (MaskClass.CYLINDER_BODY, 0.2, handle)]
+    body, held = proposal_features(probs, rgb, image_maps(rgb))
+    assert held["beside"] > 0.1 and held["partner"] == 0.0
+    (alone,) = proposal_features([(MaskClass.CYLINDER_BODY, 0.2, handle)], rgb, image_maps(rgb))
+    assert alone["beside"] == 0.0
+
+
 def test_an_empty_mask_has_no_evidence():
     rgb, disc, _ = _scene()
     (f,) = proposal_features([(MaskClass.CYLINDER_BODY, 0.5, np.zeros_like(disc))], rgb, image_maps(rgb))
