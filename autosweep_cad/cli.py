@@ -221,6 +221,12 @@ def _add_run(sub) -> None:
         "--no-refine", dest="refine", action="store_false", help="skip GeoNet's boundary refinement (stage 2)"
     )
     p.add_argument(
+        "--no-objectness",
+        dest="objectness",
+        action="store_false",
+        help="keep every part the network finds, also those the objectness test takes for background",
+    )
+    p.add_argument(
         "--print",
         dest="to_print",
         action="store_true",
@@ -525,6 +531,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             args.photo,
             args.out,
             refine=args.refine,
+            objectness=args.objectness,
             print_options=print_options,
             overlap_imports=True,
             box=box,

@@ -46,12 +46,17 @@ __all__ = [
 ]
 
 
-@lru_cache(maxsize=2)
-def segmenter(refine: bool = True):
-    """The shipped GeoNet (+ refinement), loaded once per process."""
+def segmenter(refine: bool = True, objectness: bool = True):
+    """The shipped GeoNet (+ refinement, + objectness test), loaded once per process."""
+    # One cache key however it is called (segmenter(True) warms what recognize() uses).
+    return _segmenter(bool(refine), bool(objectness))
+
+
+@lru_cache(maxsize=4)
+def _segmenter(refine: bool, objectness: bool):
     from recognition.vision.segment import Segmenter
 
-    return Segmenter(refine=None if refine else False)
+    return Segmenter(refine=None if refine else False, objectness=None if objectness else False)
 
 
 @lru_cache(maxsize=1)
@@ -367,10 +372,20 @@ def fit_masks(photo: Path, masks: Path, *, focal_px, fov_deg, box: Box | None = 
     return (image, mask_set, *fit_mask_set(image, mask_set, photo, focal_px=focal_px, fov_deg=fov_deg), seconds)
 
 
-def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, fov_deg, box: Box | None = None):
+def recognize(
+    photo: Path,
+    image: np.ndarray | None,
+    *,
+    refine: bool,
+    focal_px,
+    fov_deg,
+    box: Box | None = None,
+    objectness: bool = True,
+):
     """The recognition half of :func:`run_photo`, writing nothing: the photo's predicted
     masks, their scores, the fitted parts, where the focal came from, stage seconds.
-    With ``box`` (checked to lie inside the photo), only the object inside it.
+    With ``box`` (checked to lie inside the photo), only the object inside it;
+    ``objectness`` False keeps every instance the network finds.
 
     Nothing here needs the CAD kernel: the part graph, whose sweeps the kernel checks,
     is made from the fitted parts by the caller."""
@@ -379,7 +394,8 @@ def recognize(photo: Path, image: np.ndarray | None, *, refine: bool, focal_px, 
         image = load_photo(photo)
     t1 = time.perf_counter()
     try:
-        seg = segmenter(refine)(image) if box is None else segmenter(refine).in_box(image, box)
+        seg = segmenter(refine, objectness)
+        seg = seg(image) if box is None else seg.in_box(image, box)
     except NothingFoundError as err:
         raise NothingFoundError(str(photo), err.what if box is None else f"{err.what} inside box {box}") from None
     # The sweep's edge term (fit_mask_set(predicted=True)) is not on in photo runs yet: it is
@@ -429,6 +445,7 @@ def run_photo(
     overlap_imports: bool = False,
     min_confidence: float | None = None,
     box: Box | None = None,
+    objectness: bool = True,
 ) -> ModelingResult:
     """Photo alone -> predicted masks -> part graph -> CAD files in ``out``.
 
@@ -437,7 +454,8 @@ def run_photo(
     cold start): recognize in a worker process while this one imports build123d, when
     neither is imported yet. ``box``: recognize only the object inside it
     (:meth:`recognition.vision.segment.Segmenter.in_box`; BadInputError when it reaches
-    outside the photo).
+    outside the photo). ``objectness`` False: keep the instances the objectness test
+    would drop as background (:mod:`recognition.vision.objectness`).
     """
     import sys
 
@@ -446,6 +464,7 @@ def run_photo(
     if box is not None:
         box.check_inside(image.shape[1], image.shape[0])
     kw: dict[str, Any] = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg, "box": box}
+    kw["objectness"] = objectness
     if overlap_imports and not {"torch", "build123d"} & set(sys.modules):
         masks, scores, fit, source, seconds = beside_cad(recognize, photo, None, **kw)
     else:

@@ -100,3 +100,25 @@ def test_the_segmenter_drops_what_its_objectness_model_refuses(tmp_path):
     # Without the refinement the model is left out, as it was calibrated on refined masks.
     assert Segmenter(refine=False).objectness is None
     assert Segmenter().objectness == shipped_objectness()
+
+
+def test_run_no_objectness_keeps_what_the_test_would_drop(tmp_path, monkeypatch, capsys):
+    import torch  # noqa: F401  (imported: the run recognizes in this process, where the patch holds)
+
+    from autosweep_cad.cli import main
+    from autosweep_cad.errors import ExitCode
+    from autosweep_cad.pipeline import run
+    from tests.helpers import ROOT
+
+    refuse_all = Objectness({"bias": -30.0, **dict.fromkeys(FEATURES, 0.0)}, 0.5)
+    monkeypatch.setattr("recognition.vision.segment.shipped_objectness", lambda: refuse_all)
+    run._segmenter.cache_clear()
+    try:
+        mug = ROOT / "samples" / "mug.jpg"
+        assert main(["run", str(mug), "-o", str(tmp_path / "tested"), "-q"]) == ExitCode.NOTHING_FOUND
+        assert "no part found" in capsys.readouterr().err
+        assert not (tmp_path / "tested").exists()
+        assert main(["run", str(mug), "-o", str(tmp_path / "kept"), "-q", "--no-objectness"]) == ExitCode.OK
+        assert (tmp_path / "kept" / "model.step").is_file()
+    finally:
+        run._segmenter.cache_clear()
