@@ -43,7 +43,7 @@ from logistic import auc, fit, predict
 
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import load_photo
-from recognition.metrics import MaskScores
+from recognition.metrics import ON_OBJECT, MaskScores, on_object
 from recognition.synth.engine import SynthConfig, generate, scene_masks
 from recognition.vision.objectness import FEATURES, Objectness, proposal_features
 from recognition.vision.segment import Segmenter
@@ -59,9 +59,6 @@ HELD_OUT_SETS = {
 }
 #: 0.0 keeps every instance: the network alone.
 THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
-#: An instance is on an object when at least this share of its pixels lies on one (the
-#: rule of :func:`recognition.metrics.count_false_parts`).
-ON_OBJECT = 0.5
 
 
 def _describe(spec: dict) -> str:
@@ -81,10 +78,7 @@ def _rows(seg: Segmenter, scene: Path):
     true = scene_masks(scene)
     objects = np.logical_or.reduce([m for _, m in true]) if true else np.zeros(found.shape, bool)
     feats = proposal_features(found.probs, found.work, found.maps) if found.probs else []
-    labels = []
-    for _, _, p in found.probs:
-        m = p >= 0.5
-        labels.append(bool(m.any()) and np.logical_and(m, objects).sum() >= ON_OBJECT * m.sum())
+    labels = [on_object(p >= 0.5, objects) for _, _, p in found.probs]
     return found, feats, labels, true
 
 

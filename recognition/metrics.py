@@ -21,7 +21,7 @@ import numpy as np
 
 from recognition.masks import MaskClass
 
-__all__ = ["MaskScores", "count_false_parts", "mask_iou"]
+__all__ = ["ON_OBJECT", "MaskScores", "count_false_parts", "mask_iou", "on_object"]
 
 CLASSES = tuple(MaskClass)
 
@@ -33,14 +33,25 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
 
 
+#: A predicted mask lies on an object when at least this share of its pixels do.
+ON_OBJECT = 0.5
+
+
+def on_object(mask: np.ndarray, objects: np.ndarray) -> bool:
+    """Whether a non-empty predicted mask has at least :data:`ON_OBJECT` of its pixels on
+    ``objects`` (the union of the true instances); an empty one lies on nothing."""
+    area = int(mask.sum())
+    return bool(area) and int(np.logical_and(mask, objects).sum()) >= ON_OBJECT * area
+
+
 def count_false_parts(true: list[tuple[MaskClass, np.ndarray]], pred: list[np.ndarray]) -> int:
-    """How many predicted masks have less than half their pixels on any true instance."""
+    """How many non-empty predicted masks do not lie on an object (:func:`on_object`)."""
     if not pred:
         return 0
     objects = np.zeros(pred[0].shape, bool)
     for _, m in true:
         objects |= m
-    return sum(1 for m in pred if m.any() and np.logical_and(m, objects).sum() < 0.5 * m.sum())
+    return sum(1 for m in pred if m.any() and not on_object(m, objects))
 
 
 @dataclass

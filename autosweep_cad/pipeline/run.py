@@ -463,8 +463,13 @@ def run_photo(
     image = load_photo(photo)
     if box is not None:
         box.check_inside(image.shape[1], image.shape[0])
-    kw: dict[str, Any] = {"refine": refine, "focal_px": focal_px, "fov_deg": fov_deg, "box": box}
-    kw["objectness"] = objectness
+    kw: dict[str, Any] = {
+        "refine": refine,
+        "focal_px": focal_px,
+        "fov_deg": fov_deg,
+        "box": box,
+        "objectness": objectness,
+    }
     if overlap_imports and not {"torch", "build123d"} & set(sys.modules):
         masks, scores, fit, source, seconds = beside_cad(recognize, photo, None, **kw)
     else:

@@ -37,7 +37,7 @@ BRIDGE_INSET = 0.9
 def _radius_at(parent: Fitted, t: float) -> float:
     """A cylinder parent's radius (camera-frame units) at ``t`` of its axis length."""
     c = parent.swept.centres
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    along = axis_mod.arc_length(c)
     return float(np.interp(t * along[-1], along, parent.swept.sizes))
 
 
@@ -163,6 +163,27 @@ def apex_asymmetry(pts3: np.ndarray, origin: np.ndarray, a: np.ndarray) -> float
     return float(np.clip((z[i] - 0.5 * (z0 + z1)) / max(abs(z1 - z0), 1e-12), -0.5, 0.5))
 
 
+def _axis_frame(parent: Fitted) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """A round parent's unit axis, and the unit normals (square to it) of the plane
+    through it that faces the camera and of the plane a quarter turn from that one; None
+    for a parent that is not round or has no length."""
+    pc = parent.swept.centres
+    a = pc[-1] - pc[0]
+    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12:
+        return None
+    a = a / np.linalg.norm(a)
+    ref = parent.ref - (parent.ref @ a) * a
+    if np.linalg.norm(ref) < 1e-12:
+        return None
+    ref = ref / np.linalg.norm(ref)
+    return a, ref, np.cross(a, ref)
+
+
+def _turned(ref: np.ndarray, side: np.ndarray, deg: float) -> np.ndarray:
+    t = math.radians(deg)
+    return math.cos(t) * ref + math.sin(t) * side
+
+
 def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsics) -> np.ndarray:
     """The normal of the plane through the parent's axis that the handle lies in (the
     parent's symmetry: a handle of a round body lies in a plane through its axis).
@@ -180,13 +201,10 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
     likeliest of that asymmetry and of the turn from the facing plane
     (:data:`APEX_ASYMMETRY_SD`, :data:`SIDE_TURN_SD_DEG`)."""
     pc = parent.swept.centres
-    a = pc[-1] - pc[0]
-    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12:
+    frame = _axis_frame(parent)
+    if frame is None:
         return parent.ref
-    a /= np.linalg.norm(a)
-    ref = parent.ref - (parent.ref @ a) * a
-    ref /= np.linalg.norm(ref)
-    side = np.cross(a, ref)
+    a, ref, side = frame
     rays = k.ray(path2)
     ray_len = np.linalg.norm(rays, axis=1)
     front = _in_front(body, parent)
@@ -197,8 +215,7 @@ def handle_plane(body: Instance, parent: Fitted, path2: np.ndarray, k: Intrinsic
     # body's height, then the likeliest.
     best, best_key = parent.ref, (math.inf, True, math.inf)
     for deg in turns:
-        t = math.radians(deg)
-        n = math.cos(t) * ref + math.sin(t) * side
+        n = _turned(ref, side, deg)
         if np.any(np.abs(rays @ n) < 1e-3 * ray_len):
             continue
         pts3 = onto_plane(path2, pc[0], n, k)
@@ -236,27 +253,6 @@ TAPER_RANGE = (-0.6, 0.1)
 #: ... and the relative RMS of the widths' fit beyond which the reading is not trusted
 #: (on generated taps, 0.015-0.042 where it held; 0.2 and more on torn masks).
 TAPER_RESIDUAL = 0.06
-
-
-def _axis_frame(parent: Fitted) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """A round parent's unit axis, and the unit normals (square to it) of the plane
-    through it that faces the camera and of the plane a quarter turn from that one; None
-    for a parent that is not round or has no length."""
-    pc = parent.swept.centres
-    a = pc[-1] - pc[0]
-    if parent.kind is not PartKind.CYLINDER or np.linalg.norm(a) < 1e-12:
-        return None
-    a = a / np.linalg.norm(a)
-    ref = parent.ref - (parent.ref @ a) * a
-    if np.linalg.norm(ref) < 1e-12:
-        return None
-    ref = ref / np.linalg.norm(ref)
-    return a, ref, np.cross(a, ref)
-
-
-def _turned(ref: np.ndarray, side: np.ndarray, deg: float) -> np.ndarray:
-    t = math.radians(deg)
-    return math.cos(t) * ref + math.sin(t) * side
 
 
 def leaves_parent(parent: Fitted, path2: np.ndarray, k: Intrinsics) -> bool:
@@ -303,7 +299,7 @@ def tapered_plane(parent: Fitted, path2: np.ndarray, mask: np.ndarray, k: Intrin
     _, ref, side = frame
     path2 = axis_mod.resample(path2, TAPER_SAMPLES)
     w, q = path_widths(path2, mask, k), k.ray(path2)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path2, axis=0), axis=1))])
+    s = axis_mod.arc_length(path2)
     keep = np.isfinite(w) & (s >= TAPER_TRIM * s[-1]) & (s <= (1 - TAPER_TRIM) * s[-1])
     if keep.sum() < 8:
         return None
@@ -316,7 +312,7 @@ def tapered_plane(parent: Fitted, path2: np.ndarray, mask: np.ndarray, k: Intrin
         if np.any(inv_depth < graze):
             continue
         pts3 = onto_plane(path2, parent.swept.centres[0], n, k)
-        s3 = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts3, axis=0), axis=1))])
+        s3 = axis_mod.arc_length(pts3)
         u = s3 / max(float(s3[-1]), 1e-12)
         design = np.column_stack([inv_depth, inv_depth * u])[keep]
         x = np.linalg.lstsq(design, w[keep], rcond=None)[0]

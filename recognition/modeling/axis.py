@@ -124,8 +124,7 @@ def follows_line(path: np.ndarray, origin: np.ndarray, direction: np.ndarray, tr
         return True
     d = direction / np.linalg.norm(direction)
     normal = np.array([-d[1], d[0]])
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(path)
     length = float(np.ptp((path - origin) @ d))
     if length <= 1e-9:
         return True
@@ -136,10 +135,14 @@ def follows_line(path: np.ndarray, origin: np.ndarray, direction: np.ndarray, tr
     return bool(dev / length < STRAIGHT_DEVIATION)
 
 
+def arc_length(path: np.ndarray) -> np.ndarray:
+    """The length along a polyline (m, d) from its first point to each of its points (m,)."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
 def resample(path: np.ndarray, n: int) -> np.ndarray:
     """``n`` points evenly spaced by arc length along a polyline (m, d)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc_length(path)
     if s[-1] <= 0:
         return np.repeat(path[:1], n, axis=0)
     t = np.linspace(0, s[-1], n)

@@ -12,6 +12,7 @@ import numpy as np
 
 from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph.camera import Intrinsics
+from recognition.modeling.axis import arc_length
 from recognition.modeling.sweep import SweptAxis, mask_runs, sweep_axis
 
 #: Trajectory planes tried for a curved cylinder: the camera-facing plane through the
@@ -73,7 +74,7 @@ def _size_roughness(swept: SweptAxis, capped_start: bool = True) -> float:
     (a pipe's constant radius, a horn's taper). ``capped_start``: the first frame is the
     fitted profile; else the start is an end seen from the side, left out like the end."""
     c = swept.centres
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c, axis=0), axis=1))])
+    s = arc_length(c)
     keep = s <= (1 - PLANE_TREND_END) * s[-1]
     if not capped_start:
         keep &= s >= PLANE_TREND_END * s[-1]
@@ -157,7 +158,7 @@ def constant_section_plane(
         return None
     q = k.ray(path2)
     w = path_widths(path2, mask, k)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path2, axis=0), axis=1))])
+    s = arc_length(path2)
     keep = np.isfinite(w) & (s >= CONSTANT_TRIM * s[-1]) & (s <= (1 - CONSTANT_TRIM) * s[-1])
     if keep.sum() < 8:
         return None

@@ -48,6 +48,7 @@ import numpy as np
 import numpy.typing as npt
 
 from autosweep_cad.errors import BadInputError
+from recognition.modeling.axis import arc_length
 
 __all__ = [
     "BoxStrokes",
@@ -478,7 +479,7 @@ def _sections(
     end's centre), its size going linearly from 1 to ``scale`` along the path's length and
     its extent along the axis's chord from 1 to ``stretch`` times that (perspective: a
     far end further below the camera is seen rounder)."""
-    seg = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    seg = arc_length(path)
     share = seg / max(seg[-1], 1e-9)
     u = (path[-1] - path[0]) / max(float(np.linalg.norm(path[-1] - path[0])), 1e-9)
     off = end - centre
@@ -549,7 +550,7 @@ def _path(centre: np.ndarray, axis: np.ndarray, straight: bool) -> np.ndarray:
     if straight:
         return np.array([centre, axis[-1]])
     path = axis - axis[0] + centre
-    seg = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    seg = arc_length(path)
     at = np.linspace(0, seg[-1], max(3, int(seg[-1] / 4)))
     return np.column_stack([np.interp(at, seg, path[:, 0]), np.interp(at, seg, path[:, 1])])
 

@@ -85,15 +85,18 @@ def _ring(mask: np.ndarray, width: int) -> np.ndarray:
     return cv2.dilate(mask.astype(np.uint8), k).astype(bool) & ~mask
 
 
-def _outline(mask: np.ndarray) -> tuple[np.ndarray, int]:
-    """The mask's outline inside the frame, and how many of its pixels lie on the frame's
-    edge (where the frame, not the object, ends it)."""
+def _outline(mask: np.ndarray) -> np.ndarray:
+    """The mask's outline, less where the edge of ``mask``'s array cuts it."""
     import cv2
 
-    # erode's default border counts the outside as set, so the frame's edge is no outline.
-    inner = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    on_frame = int(mask[0].sum() + mask[-1].sum() + mask[1:-1, 0].sum() + mask[1:-1, -1].sum())
-    return inner, on_frame
+    # erode's default border counts the outside as set, so the array's edge is no outline.
+    return mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def _on_frame(mask: np.ndarray) -> int:
+    """How many of the mask's pixels lie on the frame's edge (where the frame, not the
+    object, ends it)."""
+    return int(mask[0].sum() + mask[-1].sum() + mask[1:-1, 0].sum() + mask[1:-1, -1].sum())
 
 
 def _solidity(mask: np.ndarray) -> float:
@@ -137,8 +140,9 @@ def instance_features(
     """One refined instance's evidence (:data:`FEATURES`), or None when its mask is empty.
 
     ``prob`` (H, W): its refined probability at the working resolution; ``others``: the
-    masks of the other layer's instances; ``bodies``: those of the other bodies; ``lab``: the working image in CIELAB, float32;
-    ``maps``: :func:`~recognition.vision.refine.image_maps` of the working image."""
+    masks of the other layer's instances; ``bodies``: those of the other bodies; ``lab``:
+    the working image in CIELAB, float32; ``maps``:
+    :func:`~recognition.vision.refine.image_maps` of the working image."""
     mask = prob >= 0.5
     area = int(mask.sum())
     if not area:
@@ -151,8 +155,10 @@ def instance_features(
     m = mask[y0:y1, x0:x1]
     ring = _ring(m, width)
     edge, contour = maps["edge"][y0:y1, x0:x1], maps["contour"][y0:y1, x0:x1]
-    line, _ = _outline(m)
-    _, on_frame = _outline(mask)
+    # The mask meets the crop's edge only where the frame clipped the crop, so no
+    # outline is read along the frame's edge.
+    line = _outline(m)
+    on_frame = _on_frame(mask)
     near = m | ring
     edge_in = float(edge[m].mean())
     edge_ring = float(edge[ring].mean()) if ring.any() else edge_in

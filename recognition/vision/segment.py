@@ -240,8 +240,8 @@ class Segmenter:
     def in_box(self, image: np.ndarray, box: Box) -> Segmentation:
         """The object inside ``box`` (photo pixels, inside the photo) of a photo (H, W, 3)
         uint8, without the objectness test: full-size masks of the instances that lie
-        mostly inside it, clipped to it (:meth:`MaskSet.within`). Raises NothingFoundError when no body is left, or when
-        none scores ``box_min_score``.
+        mostly inside it, clipped to it (:meth:`MaskSet.within`). Raises
+        NothingFoundError when no body is left, or when none scores ``box_min_score``.
 
         The crop around the box is segmented as a photo of its own, so the network sees
         the object at its full input size whatever its size in the photo; its masks go
