@@ -121,16 +121,21 @@ SIDE_TURN_SD_DEG = 25.0
 WITHIN_HEIGHT_SLACK = 0.1
 
 
-def _in_front(body: Instance, parent: Fitted) -> bool:
+def _inside_share(body: Instance, parent: Fitted) -> float:
+    """The share of ``body``'s mask inside the convex hull of its parent's."""
     import cv2
 
     ys, xs = np.nonzero(parent.body.mask)
     if len(xs) < 3 or not body.mask.any():
-        return False
+        return 0.0
     hull = cv2.convexHull(np.column_stack([xs, ys]).astype(np.int32))
     inside = np.zeros(body.mask.shape, np.uint8)
     cv2.fillConvexPoly(inside, hull, 1)
-    return float((inside.astype(bool) & body.mask).sum()) >= FRONT_SHARE * float(body.mask.sum())
+    return float((inside.astype(bool) & body.mask).sum()) / float(body.mask.sum())
+
+
+def _in_front(body: Instance, parent: Fitted) -> bool:
+    return _inside_share(body, parent) >= FRONT_SHARE
 
 
 def apex_asymmetry(pts3: np.ndarray, origin: np.ndarray, a: np.ndarray) -> float:
@@ -402,6 +407,10 @@ def fit_leg(
         ends = coaxial_ends(body.mask, e2) if options.coaxial_carry else None
         if ends is None:
             return None
+    # A part hanging from the far end face is seen past the parent's outline; one seen
+    # within it is in front of the parent (a kettle's handle seen from its side). A stem
+    # rising from the profile's face may be seen within it (a lamp's base from above).
+    hangs = _inside_share(body, parent) < LEG_INSIDE_SHARE
     gap = distance_transform_edt(~parent.body.mask)
     h, w = gap.shape
     near = [gap[min(max(int(p[1]), 0), h - 1), min(max(int(p[0]), 0), w - 1)] for p in ends]
@@ -413,8 +422,10 @@ def fit_leg(
     off = [abs(float(np.cross(line, p - e2[0]))) for p in (p_top, p_bot)]
     width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
     if max(off) <= max(COAXIAL_PX, COAXIAL_SHARE * width):
-        for face, down in ((pc[-1], a), (pc[0], -a)):
+        for rising, (face, down) in enumerate(((pc[-1], a), (pc[0], -a))):
             face2 = k.project(face[None])[0]
+            if not (rising or hangs):
+                continue
             if image_step(k, face, down) @ (p_bot - p_top) > 0 and np.linalg.norm(face2 - p_top) < np.linalg.norm(
                 face2 - p_bot
             ):
@@ -428,19 +439,53 @@ def fit_leg(
     m = np.cross(r1, r2)
     m /= max(np.linalg.norm(m), 1e-12)
     # It hangs from the far end face along the axis, or rises from the profile's face.
-    for face, down in ((pc[-1], a), (pc[0], -a)):
+    for rising, (face, down) in enumerate(((pc[-1], a), (pc[0], -a))):
         d3 = down - (down @ m) * m
-        if np.linalg.norm(d3) < 1e-9:
+        if np.linalg.norm(d3) < 1e-9 or not (rising or hangs):
             continue
         d3 /= np.linalg.norm(d3)
         if d3 @ down < math.cos(math.radians(LEG_MAX_DEG)) or abs(a @ r1) < 1e-9:
             continue
         top = r1 * ((a @ face) / (a @ r1))
-        if top[2] > 0 and image_step(k, top, d3) @ (p_bot - p_top) > 0:
+        if top[2] <= 0 or image_step(k, top, d3) @ (p_bot - p_top) <= 0:
+            continue
+        if not rising or _rises_from_centre(parent, k, p_top):
             break
     else:
         return None
     return _leg_between(body, parent, k, top, d3, p_bot)
+
+
+def _rises_from_centre(parent: Fitted, k: Intrinsics, p_top: np.ndarray) -> bool:
+    """Whether a part whose image axis starts at ``p_top`` may rise from the parent's
+    profile face: a part rising from a face the camera sees starts near its centre (a
+    lamp's stem, on its base's image axis or a pixel or two off it), within
+    :data:`RISE_CENTRE_SHARE` of the face's radius (a box's: its half-diagonal); one that
+    would start out by its rim is a spout leaving there (a kettle's, seen from above).
+    A parent without a profile has no face seen, and the test is left out."""
+    if parent.profile is None:
+        return True
+    sw = parent.swept
+    t, centre = sw.tangents[0], sw.centres[0]
+    ray = k.ray(p_top[None])[0]
+    if abs(t @ ray) < 1e-9:
+        return False
+    off = ray * ((t @ centre) / (t @ ray)) - centre
+    off = off - (off @ t) * t
+    half = float(sw.sizes[0])
+    if isinstance(parent.profile, Rect3D):
+        half = 0.5 * math.hypot(parent.profile.width, parent.profile.height)
+    return float(np.linalg.norm(off)) <= RISE_CENTRE_SHARE * half
+
+
+#: A bar rising off its parent's axis from the profile face is a leg (a stem) only when
+#: it starts within this share of the face's radius from its centre.
+RISE_CENTRE_SHARE = 0.5
+
+
+#: A part with at least this share of its mask inside its parent's outline (the convex
+#: hull of the parent's mask) does not hang from the parent's far end face.
+LEG_INSIDE_SHARE = 0.9
 
 
 #: A leg whose image axis lies within this many pixels, or this share of its width, of its
