@@ -1,6 +1,6 @@
 """Benchmark: recognition on photographic scenes and on real photos (issue 15).
 
-    python bench/bench_photographic.py [--geonet PATH] [--no-objectness] [--tag NAME] [--count 200]
+    python bench/bench_photographic.py [--geonet PATH] [--refine PATH] [--no-objectness] [--tag NAME] [--count 200]
                                        [--seed 9000] [--default-count 200] [--data DIR]
                                        [--real ../shared/dev-real] [--wild ../shared/dev-wild]
 
@@ -136,6 +136,7 @@ def wild_photos(wild: Path, seg: Segmenter, tmp: Path, sheet: Path) -> list[dict
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--geonet", type=Path, default=None, help="GeoNet checkpoint (default: the shipped one)")
+    ap.add_argument("--refine", type=Path, default=None, help="refinement checkpoint (default: the shipped one)")
     ap.add_argument("--no-objectness", action="store_true", help="keep every instance the network finds")
     ap.add_argument("--tag", default="", help="suffix of the result file (e.g. previous)")
     ap.add_argument(
@@ -148,9 +149,13 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "dev-real")
     ap.add_argument("--wild", type=Path, default=ROOT.parent / "shared" / "dev-wild")
     args = ap.parse_args()
-    seg = Segmenter(geonet=args.geonet, objectness=False if args.no_objectness else None)
+    seg = Segmenter(geonet=args.geonet, refine=args.refine, objectness=False if args.no_objectness else None)
     tag = f"-{args.tag}" if args.tag else ""
-    out: dict = {"geonet": str(args.geonet or "shipped"), "objectness": not args.no_objectness}
+    out: dict = {
+        "geonet": str(args.geonet or "shipped"),
+        "refine": str(args.refine or "shipped"),
+        "objectness": not args.no_objectness,
+    }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sets = args.data or tmp
