@@ -31,8 +31,9 @@ MAX_MASK_SIDE = 512
 #: (`python bench/calibrate_score.py`), never on real photos.
 MIN_SCORE = 0.1
 #: Pass 2 runs when the object's box (grown by ZOOM_MARGIN on each side) is below this
-#: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it.
-ZOOM_BELOW = 0.7
+#: share of the photo's longer side; its crop is at least MIN_ZOOM_SHARE of it. Chosen on
+#: held-out synthetic scenes (`python bench/calibrate_zoom.py`), never on real photos.
+ZOOM_BELOW = 0.85
 ZOOM_MARGIN = 0.15
 MIN_ZOOM_SHARE = 0.25
 #: A box prompt is segmented in a crop grown by this share of the box's longer side on
@@ -90,7 +91,8 @@ class Segmenter:
     confidence of an instance kept; ``box_min_score``: of a box prompt's best body;
     ``objectness``: the model that drops instances on the background (default: the
     shipped one, :mod:`recognition.vision.objectness`, when there is a refinement;
-    False: keep them all).
+    False: keep them all). ``zoom_below``: the share of the photo's longer side below
+    which the object's box gets a second, enlarged look (:data:`ZOOM_BELOW`).
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class Segmenter:
         min_score: float = MIN_SCORE,
         box_min_score: float = BOX_MIN_SCORE,
         objectness: Objectness | Literal[False] | None = None,
+        zoom_below: float = ZOOM_BELOW,
     ):
         import torch
 
@@ -115,6 +118,7 @@ class Segmenter:
             torch.set_num_threads(threads)
         self.min_score = min_score
         self.box_min_score = box_min_score
+        self.zoom_below = zoom_below
         # The objectness model weighs refined masks; without the refinement it is left out.
         default = shipped_objectness() if refine is not False else None
         self.objectness = None if objectness is False else objectness or default
@@ -161,7 +165,7 @@ class Segmenter:
         x0, x1 = xs.min() * sx, (xs.max() + 1) * sx
         y0, y1 = ys.min() * sy, (ys.max() + 1) * sy
         side = max(x1 - x0, y1 - y0) * (1 + 2 * ZOOM_MARGIN)
-        if side >= ZOOM_BELOW * max(h, w):
+        if side >= self.zoom_below * max(h, w):
             return None
         side = max(side, MIN_ZOOM_SHARE * max(h, w))
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
