@@ -44,7 +44,7 @@ def scene_row(d: Path, seg: Segmenter) -> dict:
     gt = np.any(true, axis=0) if true else np.zeros(photo.shape[:2], bool)
     try:
         found = seg(photo).masks
-        pred = np.any([i.mask for i in found.bodies], axis=0) if found.bodies else np.zeros_like(gt)
+        pred = found.union(found.bodies)
     except NothingFoundError:
         pred = np.zeros_like(gt)
     inter, union = int((gt & pred).sum()), int((gt | pred).sum())

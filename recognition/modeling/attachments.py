@@ -449,28 +449,25 @@ def fit_leg(
         top = r1 * ((a @ face) / (a @ r1))
         if top[2] <= 0 or image_step(k, top, d3) @ (p_bot - p_top) <= 0:
             continue
-        if not rising or _rises_from_centre(parent, k, p_top):
+        if not rising or _rises_from_centre(parent, top):
             break
     else:
         return None
     return _leg_between(body, parent, k, top, d3, p_bot)
 
 
-def _rises_from_centre(parent: Fitted, k: Intrinsics, p_top: np.ndarray) -> bool:
-    """Whether a part whose image axis starts at ``p_top`` may rise from the parent's
-    profile face: a part rising from a face the camera sees starts near its centre (a
-    lamp's stem, on its base's image axis or a pixel or two off it), within
+def _rises_from_centre(parent: Fitted, top: np.ndarray) -> bool:
+    """Whether a part starting at ``top``, on the plane of the parent's profile face, may
+    rise from that face: a part rising from a face the camera sees starts near its centre
+    (a lamp's stem, on its base's image axis or a pixel or two off it), within
     :data:`RISE_CENTRE_SHARE` of the face's radius (a box's: its half-diagonal); one that
     would start out by its rim is a spout leaving there (a kettle's, seen from above).
     A parent without a profile has no face seen, and the test is left out."""
     if parent.profile is None:
         return True
     sw = parent.swept
-    t, centre = sw.tangents[0], sw.centres[0]
-    ray = k.ray(p_top[None])[0]
-    if abs(t @ ray) < 1e-9:
-        return False
-    off = ray * ((t @ centre) / (t @ ray)) - centre
+    t = sw.tangents[0]
+    off = top - sw.centres[0]
     off = off - (off @ t) * t
     half = float(sw.sizes[0])
     if isinstance(parent.profile, Rect3D):
