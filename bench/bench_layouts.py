@@ -1,6 +1,6 @@
 """Benchmark: where the segmenter loses the object on photographic scenes (issue 15).
 
-    python bench/bench_layouts.py [--data DIR] [--count 200] [--seed 9000] [--geonet PATH] [--refine PATH]
+    python bench/bench_layouts.py [--data DIR] [--count 200] [--seed 9000] [--geonet PATH] [--refine PATH] [--no-fine --tag T]
 
 On the held-out photographic set of ``bench/bench_photographic.py`` (the same scenes,
 kept in ``--data DIR`` when given), each photo's predicted bodies, as one foreground,
@@ -9,7 +9,7 @@ share of the predicted pixels on a true body (precision), grouped by the scene's
 (tabletop, product shot, backdrop, checker floor), framing (close, normal, small) and
 family. An empty photo counts as IoU 1 when nothing is found. It tells a class mistake
 (bench_photographic's per-class IoU) from an object missed or background taken.
-Writes bench/results/layouts.json and prints the Markdown table.
+Writes bench/results/layouts.json (layouts-T.json with --tag) and prints the Markdown table.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from bench_photographic import RESULTS, _scenes
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import load_photo
 from recognition.synth.engine import SynthConfig, scene_masks
+from recognition.vision.scales import FINE_SIDE
 from recognition.vision.segment import Segmenter
 
 
@@ -88,8 +89,10 @@ def main() -> None:
     ap.add_argument("--photos", type=Path, default=ROOT / "data" / "photos")
     ap.add_argument("--geonet", type=Path, default=None)
     ap.add_argument("--refine", type=Path, default=None)
+    ap.add_argument("--no-fine", action="store_true", help="stage 1 without its fine pass for small objects")
+    ap.add_argument("--tag", default="", help="suffix of the result file")
     args = ap.parse_args()
-    seg = Segmenter(geonet=args.geonet, refine=args.refine)
+    seg = Segmenter(geonet=args.geonet, refine=args.refine, fine_side=None if args.no_fine else FINE_SIDE)
     cfg = SynthConfig(args.count, args.seed, style="photographic", photos=str(args.photos))
     with tempfile.TemporaryDirectory() as tmp:
         sets = args.data or Path(tmp)
@@ -98,11 +101,12 @@ def main() -> None:
         "set": f"autosweep synth {args.count} --seed {args.seed} --style photographic",
         "geonet": str(args.geonet or "shipped"),
         "refine": str(args.refine or "shipped"),
+        "fine_pass": not args.no_fine,
         "all": grouped([{**r, "all": "all"} for r in rows], "all")["all"],
         **{key: grouped(rows, key) for key in ("layout", "framing", "empty", "family")},
     }
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "layouts.json").write_text(json.dumps(out, indent=1) + "\n")
+    (RESULTS / f"layouts{'-' + args.tag if args.tag else ''}.json").write_text(json.dumps(out, indent=1) + "\n")
     print("| group | photos | foreground IoU | recall | precision |")
     print("|---|---:|---:|---:|---:|")
     groups = [("all", out["all"])] + [

@@ -1,12 +1,13 @@
 """Benchmark: recognition on photographic scenes and on real photos (issue 15).
 
-    python bench/bench_photographic.py [--geonet PATH] [--refine PATH] [--no-objectness] [--tag NAME] [--count 200]
+    python bench/bench_photographic.py [--geonet PATH] [--refine PATH] [--no-objectness] [--no-fine] [--tag NAME] [--count 200]
                                        [--seed 9000] [--default-count 200] [--data DIR]
                                        [--real ../shared/dev-real] [--wild ../shared/dev-wild]
 
 Scores one GeoNet checkpoint (default: the shipped one; ``--geonet`` another, e.g. the
 previous release's, to put the two side by side), with the shipped refinement and
-objectness model (``--no-objectness``: without it, as before issue 15's objectness), on:
+objectness model (``--no-objectness``: without it, as before issue 15's objectness) and
+stage 1's fine pass for small objects (``--no-fine``: without it, as before), on:
 
 1. held-out photographic scenes (``autosweep synth COUNT --seed SEED --style
    photographic``, a seed no network saw; needs the photo library): mean mask IoU,
@@ -44,6 +45,7 @@ from bench_recognition import score_set
 from recognition.masks import MaskSet, load_photo, read_masks, write_masks
 from recognition.metrics import mask_iou
 from recognition.synth.engine import SynthConfig, generate
+from recognition.vision.scales import FINE_SIDE
 from recognition.vision.segment import Segmenter
 
 #: Tints of the four mask classes on the contact sheet.
@@ -138,6 +140,7 @@ def main() -> None:
     ap.add_argument("--geonet", type=Path, default=None, help="GeoNet checkpoint (default: the shipped one)")
     ap.add_argument("--refine", type=Path, default=None, help="refinement checkpoint (default: the shipped one)")
     ap.add_argument("--no-objectness", action="store_true", help="keep every instance the network finds")
+    ap.add_argument("--no-fine", action="store_true", help="stage 1 without its fine pass for small objects")
     ap.add_argument("--tag", default="", help="suffix of the result file (e.g. previous)")
     ap.add_argument(
         "--data", type=Path, default=None, help="keep the generated sets here (default: a temporary folder)"
@@ -149,12 +152,18 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "dev-real")
     ap.add_argument("--wild", type=Path, default=ROOT.parent / "shared" / "dev-wild")
     args = ap.parse_args()
-    seg = Segmenter(geonet=args.geonet, refine=args.refine, objectness=False if args.no_objectness else None)
+    seg = Segmenter(
+        geonet=args.geonet,
+        refine=args.refine,
+        objectness=False if args.no_objectness else None,
+        fine_side=None if args.no_fine else FINE_SIDE,
+    )
     tag = f"-{args.tag}" if args.tag else ""
     out: dict = {
         "geonet": str(args.geonet or "shipped"),
         "refine": str(args.refine or "shipped"),
         "objectness": not args.no_objectness,
+        "fine_pass": not args.no_fine,
     }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

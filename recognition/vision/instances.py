@@ -53,11 +53,16 @@ def group_layer(
 ) -> list[Proposal]:
     """Instances of one layer. ``logits`` (3, H, W), ``heat_logit`` (H, W), ``offset`` (2, H, W)."""
     prob = torch.softmax(logits, 0)
-    fg = prob.argmax(0) > 0
+    # prob.argmax(0) > 0, written as comparisons: the same pixels, several times faster
+    # than a reduction across the class axis at the fine pass's 512 x 512.
+    fg = (prob[1] > prob[0]) | (prob[2] > prob[0])
     if not bool(fg.any()):
         return []
     heat = torch.sigmoid(heat_logit)
-    pooled = F.max_pool2d(heat[None, None], window, 1, window // 2)[0, 0]
+    # The window's maximum as a row pass then a column pass (the same maximum, a fraction
+    # of the work of the square window).
+    r = window // 2
+    pooled = F.max_pool2d(F.max_pool2d(heat[None, None], (1, window), 1, (0, r)), (window, 1), 1, (r, 0))[0, 0]
     peaks = (heat == pooled) & (heat > threshold)
     ys, xs = torch.nonzero(peaks, as_tuple=True)
     scores = heat[ys, xs]

@@ -21,6 +21,7 @@ import numpy as np
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet, largest_piece
 from recognition.vision.objectness import Objectness, proposal_features, shipped_objectness
+from recognition.vision.scales import FINE_BELOW, FINE_MIN_SCORE, FINE_SIDE, across_scales
 
 __all__ = ["MAX_MASK_SIDE", "Proposals", "Segmentation", "Segmenter"]
 
@@ -93,6 +94,9 @@ class Segmenter:
     shipped one, :mod:`recognition.vision.objectness`, when there is a refinement;
     False: keep them all). ``zoom_below``: the share of the photo's longer side below
     which the object's box gets a second, enlarged look (:data:`ZOOM_BELOW`).
+    ``fine_side``: the longer side of the fine pass for small objects (None: no fine
+    pass), ``fine_below`` and ``fine_min_score``: the instances it gives
+    (:mod:`recognition.vision.scales`).
     """
 
     def __init__(
@@ -105,6 +109,9 @@ class Segmenter:
         box_min_score: float = BOX_MIN_SCORE,
         objectness: Objectness | Literal[False] | None = None,
         zoom_below: float = ZOOM_BELOW,
+        fine_side: int | None = FINE_SIDE,
+        fine_below: float = FINE_BELOW,
+        fine_min_score: float = FINE_MIN_SCORE,
     ):
         import torch
 
@@ -119,6 +126,7 @@ class Segmenter:
         self.min_score = min_score
         self.box_min_score = box_min_score
         self.zoom_below = zoom_below
+        self.fine_side, self.fine_below, self.fine_min_score = fine_side, fine_below, fine_min_score
         # The objectness model weighs refined masks; without the refinement it is left out.
         default = shipped_objectness() if refine is not False else None
         self.objectness = None if objectness is False else objectness or default
@@ -133,12 +141,12 @@ class Segmenter:
             self.refiner.load_state_dict(data["state_dict"])
             self.refiner.eval()
 
-    def heads(self, image: np.ndarray):
+    def heads(self, image: np.ndarray, side: int | None = None):
         """Stage 1 on a photo (H, W, 3) uint8: the head logits at the network's size
-        (longer side ``input_size``)."""
+        (longer side ``input_size``), or at ``side``."""
         import torch
 
-        side = self.net.cfg.input_size
+        side = side or self.net.cfg.input_size
         small, _ = _resize_to(image, side)
         h, w = small.shape[:2]
         # Pad to a multiple of 32 with mid gray (what the network saw least of: no edges).
@@ -171,10 +179,11 @@ class Segmenter:
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         return int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side))
 
-    def proposals(self, image: np.ndarray) -> Proposals:
-        """Stage 1 (with its second look at a small object) and the refinement: every
-        instance above ``min_score`` as ``(class, score, refined probability)`` at the
-        working resolution, before the objectness test and the layer rules."""
+    def proposals(self, image: np.ndarray, *, fine: bool = True) -> Proposals:
+        """Stage 1 (with its second look at a small object, and its fine pass for small
+        objects unless ``fine`` is False) and the refinement: every instance above
+        ``min_score`` as ``(class, score, refined probability)`` at the working
+        resolution, before the objectness test and the layer rules."""
         import cv2
 
         from recognition.vision.instances import heads_to_instances
@@ -182,36 +191,28 @@ class Segmenter:
 
         t0 = time.perf_counter()
         h, w = image.shape[:2]
+        work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
         out = self.heads(image)
         # Pass 2: a small object is looked at again, cropped and enlarged to the
         # network's full input (what a detector's second stage does with its boxes).
         box = self._zoom_box(out, (h, w))
-        if box is not None:
+        if box is None:
+            found = _on_work(heads_to_instances(out), work.shape[:2], self.min_score)
+        else:
             x0, y0, side = box
             m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
             crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
-            out = self.heads(crop)
-        found = heads_to_instances(out)
+            crop_w = (x0 * ws, y0 * ws, side * ws)  # the crop in working pixels
+            found = _on_work(heads_to_instances(self.heads(crop)), work.shape[:2], self.min_score, crop_w)
+        if fine and self.fine_side:
+            # The fine pass: small objects anywhere, each scale trusted for the sizes it
+            # sees well (recognition.vision.scales).
+            small = heads_to_instances(self.heads(image, self.fine_side))
+            found = across_scales(found, _on_work(small, work.shape[:2], self.fine_min_score), self.fine_below)
         t1 = time.perf_counter()
-        work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
-        wh, ww = work.shape[:2]
         maps = image_maps(work) if self.refiner is not None or self.objectness is not None else None
-        if box is not None:
-            # From the crop's network grid to the working image.
-            gh, gw = found[0][3].shape if found else (1, 1)
-            # (pixel centres: x_work + 0.5 = ws * (x0 + (u + 0.5) * side / gw))
-            sx, sy = side * ws / gw, side * ws / gh
-            to_work = np.array([[sx, 0, x0 * ws + 0.5 * sx - 0.5], [0, sy, y0 * ws + 0.5 * sy - 0.5]], np.float32)
         probs = []
-        for cls, _mask, score, prob in found:
-            if score < self.min_score:
-                continue
-            if box is None:
-                p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)
-            else:
-                p = cv2.warpAffine(
-                    prob, to_work, (ww, wh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
-                )
+        for cls, score, p in found:
             if self.refiner is not None:
                 assert maps is not None  # made whenever there is a refiner
                 p = refine_mask(self.refiner, p, maps)
@@ -258,8 +259,10 @@ class Segmenter:
         # The box is the user's word on where the object is: the objectness test, which
         # looks for background in a whole photo, is left out (BOX_MIN_SCORE was chosen
         # on such crops without it, and a crop's parts come out smaller and less sure:
-        # the sample mug's handle scores 0.38 in its box against 0.71 in the photo).
-        found = self.proposals(np.ascontiguousarray(image[y0:y1, x0:x1]))
+        # the sample mug's handle scores 0.38 in its box against 0.71 in the photo). The
+        # fine pass is left out for the same reason: the crop already frames the object
+        # at the network's size, and BOX_MIN_SCORE was chosen without it.
+        found = self.proposals(np.ascontiguousarray(image[y0:y1, x0:x1]), fine=False)
         seg = self.finish(found, found.probs)
         pasted = []
         for inst in seg.masks.instances:
@@ -271,6 +274,35 @@ class Segmenter:
         if max((scores[i.name] for i in masks.bodies), default=-1.0) < self.box_min_score:
             raise NothingFoundError("photo", "no part found")
         return Segmentation(masks, scores, seg.seconds)
+
+
+def _on_work(
+    found: list, shape: tuple[int, int], min_score: float, crop: tuple[float, float, float] | None = None
+) -> list[tuple[MaskClass, float, np.ndarray]]:
+    """The grouped instances ``(class, mask, score, prob)`` of a network grid scoring at
+    least ``min_score``, as ``(class, score, prob)`` on the working image of ``shape``:
+    the grid spans the whole photo, or the square crop ``(x0, y0, side)`` of it, in
+    working pixels."""
+    import cv2
+
+    wh, ww = shape
+    out = []
+    for cls, _mask, score, prob in found:
+        if score < min_score:
+            continue
+        if crop is None:
+            p = cv2.resize(prob, (ww, wh), interpolation=cv2.INTER_LINEAR)
+        else:
+            # (pixel centres: x_work + 0.5 = x0 + (u + 0.5) * side / gw)
+            x0, y0, side = crop
+            gh, gw = prob.shape
+            sx, sy = side / gw, side / gh
+            to_work = np.array([[sx, 0, x0 + 0.5 * sx - 0.5], [0, sy, y0 + 0.5 * sy - 0.5]], np.float32)
+            p = cv2.warpAffine(
+                prob, to_work, (ww, wh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+            )
+        out.append((cls, score, p))
+    return out
 
 
 def _finish(
