@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_recognition import score_set
-from calibrate_objectness import HELD_OUT_SETS, _describe, _scenes
+from calibrate_objectness import HELD_OUT_SETS, _describe, _scenes, held_out_cells
 
 from recognition.vision.scales import FINE_BELOW, FINE_MIN_SCORE
 
@@ -99,13 +99,9 @@ def main() -> None:
     )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for v, s in grid.items():
-        p, d = s["held_out_photographic"], s["held_out_default"]
         name = "no fine pass | " if v is None else f"{v[0]} | {v[1]}"
         mark = " (chosen)" if v == best else ""
-        print(
-            f"| {name}{mark} | {p['iou_mean']:.3f} | {p['ap70_mean']:.3f} | {p['false_parts_per_photo']:.2f}"
-            f" | {d['iou_mean']:.3f} | {d['ap70_mean']:.3f} | {d['false_parts_per_photo']:.2f} |"
-        )
+        print(f"| {name}{mark} | {held_out_cells(s)}")
 
 
 if __name__ == "__main__":

@@ -66,6 +66,17 @@ def _describe(spec: dict) -> str:
     return f"autosweep synth {spec['count']} --seed {spec['seed']}{extra}"
 
 
+def held_out_cells(sets: dict[str, dict]) -> str:
+    """A Markdown row's cells for one setting scored on the held-out sets: mean IoU,
+    AP@0.7 and false parts per photo, photographic then default (the calibrations of
+    the second look and the fine pass print their grids with it)."""
+    p, d = sets["held_out_photographic"], sets["held_out_default"]
+    return (
+        f"{p['iou_mean']:.3f} | {p['ap70_mean']:.3f} | {p['false_parts_per_photo']:.2f}"
+        f" | {d['iou_mean']:.3f} | {d['ap70_mean']:.3f} | {d['false_parts_per_photo']:.2f} |"
+    )
+
+
 def _scenes(root: Path, name: str, spec: dict, photos: Path) -> list[Path]:
     cfg = SynthConfig(photos=str(photos), **spec)
     generate(cfg, root / name, progress=False)

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_recognition import score_set
-from calibrate_objectness import HELD_OUT_SETS, _describe, _scenes
+from calibrate_objectness import HELD_OUT_SETS, _describe, _scenes, held_out_cells
 
 from recognition.vision.segment import ZOOM_BELOW, Segmenter
 
@@ -70,12 +70,8 @@ def main() -> None:
     print("| ZOOM_BELOW | photographic IoU | AP@0.7 | false parts | default IoU | AP@0.7 | false parts |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for v, s in grid.items():
-        p, d = s["held_out_photographic"], s["held_out_default"]
         mark = " (chosen)" if v == best else ""
-        print(
-            f"| {v}{mark} | {p['iou_mean']:.3f} | {p['ap70_mean']:.3f} | {p['false_parts_per_photo']:.2f}"
-            f" | {d['iou_mean']:.3f} | {d['ap70_mean']:.3f} | {d['false_parts_per_photo']:.2f} |"
-        )
+        print(f"| {v}{mark} | {held_out_cells(s)}")
 
 
 if __name__ == "__main__":
