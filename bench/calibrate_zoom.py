@@ -15,9 +15,10 @@ those that leave the default-style set's AP@0.7 no lower than the shipped value'
 the one to ship. The real photos are never used.
 
 Writes ``bench/results/zoom.json`` (the grid) and prints the table the README quotes.
-The committed grid was made with 0.7 shipped and the objectness model fitted on its
-proposals; the objectness model was then fitted again on the chosen share's
-(``bench/calibrate_objectness.py``), so a run now scores against 0.85 with that model.
+The share was chosen with 0.7 shipped and the objectness model fitted on its proposals
+(docs/recognition.md keeps that grid); the committed grid is the re-run after the fine
+pass (``bench/calibrate_fine.py``) and the objectness model's refit on its proposals,
+which chose 0.85 again.
 """
 
 from __future__ import annotations
