@@ -37,6 +37,13 @@ MIN_SCORE = 0.1
 ZOOM_BELOW = 0.85
 ZOOM_MARGIN = 0.15
 MIN_ZOOM_SHARE = 0.25
+#: Whether stage 1's coarse look and its second look average their heads with the
+#: mirrored photo's (test-time flipping). Off: on the objectness calibration's held-out
+#: synthetic scenes it raised the mean IoU and AP@0.7 of both sets, but the objectness
+#: model fitted again on its proposals kept hardly any background out (threshold 0.1)
+#: and false parts per photo doubled (0.27 -> 0.56 photographic, 0.10 -> 0.16 default);
+#: at the shipped threshold the photographic mean IoU fell (docs/recognition.md).
+MIRROR = False
 #: A box prompt is segmented in a crop grown by this share of the box's longer side on
 #: each side (clipped to the photo): the network sees the object's edges against some
 #: background, as in the scenes it was trained on, and the same margin on all four sides
@@ -96,7 +103,8 @@ class Segmenter:
     which the object's box gets a second, enlarged look (:data:`ZOOM_BELOW`).
     ``fine_side``: the longer side of the fine pass for small objects (None: no fine
     pass), ``fine_below`` and ``fine_min_score``: the instances it gives
-    (:mod:`recognition.vision.scales`).
+    (:mod:`recognition.vision.scales`). ``mirror``: stage 1's coarse look and its second
+    look also on the mirrored photo (:data:`MIRROR`).
     """
 
     def __init__(
@@ -112,6 +120,7 @@ class Segmenter:
         fine_side: int | None = FINE_SIDE,
         fine_below: float = FINE_BELOW,
         fine_min_score: float = FINE_MIN_SCORE,
+        mirror: bool = MIRROR,
     ):
         import torch
 
@@ -127,6 +136,7 @@ class Segmenter:
         self.box_min_score = box_min_score
         self.zoom_below = zoom_below
         self.fine_side, self.fine_below, self.fine_min_score = fine_side, fine_below, fine_min_score
+        self.mirror = mirror
         # The objectness model weighs refined masks; without the refinement it is left out.
         default = shipped_objectness() if refine is not False else None
         self.objectness = None if objectness is False else objectness or default
@@ -141,9 +151,13 @@ class Segmenter:
             self.refiner.load_state_dict(data["state_dict"])
             self.refiner.eval()
 
-    def heads(self, image: np.ndarray, side: int | None = None):
+    def heads(self, image: np.ndarray, side: int | None = None, *, mirror: bool = False):
         """Stage 1 on a photo (H, W, 3) uint8: the head logits at the network's size
-        (longer side ``input_size``), or at ``side``."""
+        (longer side ``input_size``), or at ``side``. ``mirror``: averaged with the heads
+        of the mirrored photo, mirrored back (:func:`_mirror_average`)."""
+        if mirror:
+            flipped = self.heads(np.ascontiguousarray(image[:, ::-1]), side)
+            return _mirror_average(self.heads(image, side), flipped)
         import torch
 
         side = side or self.net.cfg.input_size
@@ -192,7 +206,7 @@ class Segmenter:
         t0 = time.perf_counter()
         h, w = image.shape[:2]
         work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
-        out = self.heads(image)
+        out = self.heads(image, mirror=self.mirror)
         # Pass 2: a small object is looked at again, cropped and enlarged to the
         # network's full input (what a detector's second stage does with its boxes).
         box = self._zoom_box(out, (h, w))
@@ -203,7 +217,9 @@ class Segmenter:
             m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
             crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
             crop_w = (x0 * ws, y0 * ws, side * ws)  # the crop in working pixels
-            found = _on_work(heads_to_instances(self.heads(crop)), work.shape[:2], self.min_score, crop_w)
+            found = _on_work(
+                heads_to_instances(self.heads(crop, mirror=self.mirror)), work.shape[:2], self.min_score, crop_w
+            )
         if fine and self.fine_side:
             # The fine pass: small objects anywhere, each scale trusted for the sizes it
             # sees well (recognition.vision.scales).
@@ -274,6 +290,28 @@ class Segmenter:
         if max((scores[i.name] for i in masks.bodies), default=-1.0) < self.box_min_score:
             raise NothingFoundError("photo", "no part found")
         return Segmentation(masks, scores, seg.seconds)
+
+
+def _mirror_average(out: dict, flipped: dict) -> dict:
+    """The heads ``out`` of a photo averaged with ``flipped``, the heads of its mirror
+    image: class and centre probabilities averaged (and given back as logits), offsets
+    averaged with the mirror's x components negated (a vote to the left in the mirror is
+    one to the right here)."""
+    import torch
+
+    avg = {}
+    for k, v in out.items():
+        m = torch.flip(flipped[k], dims=[-1])
+        if k == "center":
+            q = ((torch.sigmoid(v) + torch.sigmoid(m)) / 2).clamp(1e-6, 1 - 1e-6)
+            avg[k] = torch.log(q / (1 - q))
+        elif k == "offset":
+            m = m.clone()
+            m[:, 0::2] = -m[:, 0::2]
+            avg[k] = (v + m) / 2
+        else:  # class logits: softmax(log p) = p
+            avg[k] = torch.log((torch.softmax(v, 1) + torch.softmax(m, 1)) / 2)
+    return avg
 
 
 def _on_work(
