@@ -44,7 +44,14 @@ RESULTS = ROOT / "bench" / "results" / "speed.json"
 #: Target ratios (issue 19): warm to the forward pass, cold to the bare imports.
 TARGETS = {"run_photo": 1.0, "run_masks": 0.6, "cold_run": 1.0, "cold_masks": 0.9}
 #: A run's recorded stage seconds -> the stage they belong to.
-STAGES = {"read": "segment", "segment": "segment", "refine": "segment", "masks": "segment", "build": "build"}
+STAGES = {
+    "read": "segment",
+    "segment": "segment",
+    "refine": "segment",
+    "objectness": "segment",
+    "masks": "segment",
+    "build": "build",
+}
 
 
 def resnet50():
