@@ -110,6 +110,7 @@ def fit_body(
     *,
     edges: np.ndarray | None = None,
     end: tuple[float, float] | None = None,
+    occluders: np.ndarray | None = None,
 ) -> Fitted:
     """A body capped by a visible profile: fit the profile, the axis and the sweep.
 
@@ -121,6 +122,7 @@ def fit_body(
     axis ends in the image (the 3-Sweep axis stroke's snapped end); a straight cylinder's
     length then follows from it (:func:`length_to_pixel`) instead of from the mask's
     outline and the silhouette search (a box keeps its box fit's). None: the masks alone.
+    ``occluders``: other parts' pixels, which a straight body's sections are measured across.
     """
     cyl = body.cls.is_cylinder
     prof, a, start, size0, half, box_len, box_taper = _end_face(profile, union, k, cyl, p_curved)
@@ -135,22 +137,20 @@ def fit_body(
         a_line, ref_line = a, ref
     else:
         a_line, ref_line = _line_axis(a, ref, start, start2, body.mask & ~profile.mask, k)
-
     end2 = None if end is None else np.asarray(end, dtype=float)
 
     def line(e: np.ndarray | None) -> Fitted:
         if box_len is not None:
             # The box fit's length (and taper), also where a bent skeleton is weighed
             # against the line (a fat box's medial axis runs into its corners): the
-            # mask's exit along the axis is a far corner's, not the far face's. A known
-            # far end is not used here: measured (bench_strokes, ±3 px strokes), the box
-            # fit's own far face did as well or better (boxes within 3%: 5 -> 4 of 20 on
-            # seed 500, 6 -> 5 on seed 700, with the length from the stroke's end), its
-            # axis direction, 1-5 degrees off, being what limits the length.
+            # mask's exit along the axis is a far corner's, not the far face's; nor a
+            # known far end (see box_sweep).
             assert isinstance(prof, Rect3D)  # only the box fit sets a length
             swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
         else:
-            swept = straight_sweep(union, k, start, a_line, ref_line, size0, half, edges=e, end=end2)
+            swept = straight_sweep(
+                union, k, start, a_line, ref_line, size0, half, edges=e, end=end2, occluders=occluders
+            )
         return Fitted(body, kind, swept, ref_line, True, prof)
 
     if straight:
@@ -357,7 +357,7 @@ def _rim_centre(k: Intrinsics, centre: np.ndarray, a: np.ndarray, ref: np.ndarra
     return np.array([cx, cy])
 
 
-def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray) -> float | None:
+def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray, occluders=None) -> float | None:
     """The straight axis's length whose far end is seen at ``end2`` (2,): a box face's
     centre is seen where its diagonals cross, at its centre's image
     (:func:`length_to_pixel`); a round end's centre is seen where its ellipse's centre
@@ -367,7 +367,7 @@ def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray) -> fl
     if t is None or half is not None:
         return t
     for _ in range(END_ROUNDS):
-        swept = sweep_axis(np.array([start, start + a * t]), union, k, ref=ref, size0=size0)
+        swept = sweep_axis(np.array([start, start + a * t]), union, k, ref=ref, size0=size0, occluders=occluders)
         far = start + a * t
         offset = _rim_centre(k, far, a, ref, float(swept.sizes[-1])) - k.project(far[None])[0]
         if not np.isfinite(offset).all():
@@ -380,7 +380,17 @@ def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray) -> fl
 
 
 def straight_sweep(
-    union, k, start, a, ref, size0, half, *, edges: np.ndarray | None = None, end: np.ndarray | None = None
+    union,
+    k,
+    start,
+    a,
+    ref,
+    size0,
+    half,
+    *,
+    edges: np.ndarray | None = None,
+    end: np.ndarray | None = None,
+    occluders: np.ndarray | None = None,
 ) -> SweptAxis:
     """Sweep along the profile's normal, ending where the projected end cap meets the mask.
 
@@ -390,15 +400,33 @@ def straight_sweep(
     would move the end by a tenth of the length). ``end``: the pixel (2,) where the axis
     ends in the image; the length then follows from it (:func:`length_to_pixel`) and the
     mask gives the sizes only (where the axis runs too near that pixel's ray, the mask
-    gives the length as without it)."""
-    t_known = None if end is None else _length_to_end(union, k, start, a, ref, size0, half, end)
+    gives the length as without it).
+
+    ``occluders``: other parts' pixels, which every sweep's sections are measured across
+    (a handle in front does not cut them short), and the final sweep sizes a section
+    whose outline one of them hides on one side from the other side (sizes read so from
+    the end-cap loop's sweeps moved the lengths: generated mugs' came out shorter or
+    longer). The length search on the downsized mask runs without them."""
+    hidden = occluders is not None
+    t_known = None if end is None else _length_to_end(union, k, start, a, ref, size0, half, end, occluders)
     if t_known is not None:
         axis3 = np.array([start, start + a * t_known])
-        return sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half, inscribed_end=True, edges=edges)
+        return sweep_axis(
+            axis3,
+            union,
+            k,
+            ref=ref,
+            size0=size0,
+            half=half,
+            inscribed_end=True,
+            edges=edges,
+            occluders=occluders,
+            hidden_ends=hidden,
+        )
     scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
     t_exit = _line_exit(union, k, start, a, scale_len)
     axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])
-    swept = sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half)
+    swept = sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half, occluders=occluders)
     exit2 = k.project((start + a * t_exit)[None])[0]
     for _ in range(3):  # the end cap's size and the end's place depend on each other
         end = swept.centres[-1]
@@ -411,7 +439,9 @@ def straight_sweep(
         ts = np.linspace(0.02 * t_exit, t_exit, 200)
         proj = k.project(start + np.outer(ts, a))
         t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
-        swept = sweep_axis(np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half)
+        swept = sweep_axis(
+            np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half, occluders=occluders
+        )
     if half is None:
         t_end = _tuned_length(union, k, start, a, ref, size0, t_end)
     return sweep_axis(
@@ -423,6 +453,8 @@ def straight_sweep(
         half=half,
         inscribed_end=True,
         edges=edges,
+        occluders=occluders,
+        hidden_ends=hidden,
     )
 
 
@@ -463,7 +495,13 @@ def _tuned_length(union: np.ndarray, k: Intrinsics, start, a, ref, size0: float,
 def box_sweep(union, k, start, a, ref, length, taper, rect: Rect3D) -> SweptAxis:
     """A fitted box as a sweep: its sections scaled linearly to the fitted far end, or
     fitted frame by frame to the mask (a block that bulges) when that explains the mask
-    better."""
+    better.
+
+    The length is the box fit's even where the axis's far end is known (the studio's
+    stroke): measured (bench_strokes, ±3 px strokes), the box fit's own far face did as
+    well or better (boxes within 3%: 5 -> 4 of 20 on seed 500, 6 -> 5 on seed 700, with
+    the length from the stroke's end), its axis direction, 1-5 degrees off, being what
+    limits the length."""
     axis3 = np.array([start, start + a * length])
     held = SweptAxis(np.linspace(axis3[0], axis3[1], FRAMES), np.tile(a, (FRAMES, 1)), np.linspace(1.0, taper, FRAMES))
     try:

@@ -57,15 +57,18 @@ class FitCache:
         edges: bytes | None,
         *,
         end: tuple[float, float] | None = None,
+        occluders: np.ndarray | None = None,
     ) -> bytes:
         """What the body's fit depends on: both masks (names, classes, pixels), the
         camera, the classifier's word, the options, the edge map's digest and the pixel
-        where its axis ends (``end``, None: not given)."""
+        where its axis ends (``end``, None: not given), and the other parts' pixels that its
+        sections are measured across (``occluders``)."""
         end_px = None if end is None else (float(end[0]), float(end[1]))
         head = repr(
             (body.name, body.cls.value, profile.name, profile.cls.value, k, curved, options, edges, end_px)
         ).encode()
-        return hashlib.blake2b(head, digest_size=16).digest() + _digest(body.mask, profile.mask)
+        masks = (body.mask, profile.mask) if occluders is None else (body.mask, profile.mask, occluders)
+        return hashlib.blake2b(head, digest_size=16).digest() + _digest(*masks)
 
     @staticmethod
     def edges_digest(edges: np.ndarray | None) -> bytes | None:

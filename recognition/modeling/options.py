@@ -36,6 +36,9 @@ class ModelingOptions:
     ``plane_search``: a curved axis is lifted onto the plane about the profile's axis
     whose sweep has the steadiest sizes; off, onto the first candidate (the plane that
     faces the camera).
+    ``occlusion``: the other parts' pixels do not cut a straight body's sections short
+    (a mug's handle seen in front of it; :func:`recognition.modeling.sweep.mask_runs`);
+    off, each section is the body's own mask's run.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     """
@@ -47,4 +50,5 @@ class ModelingOptions:
     leg_relations: bool = True
     recentre: bool = True
     plane_search: bool = True
+    occlusion: bool = True
     review: Callable[[Part], Part] | None = None

@@ -112,6 +112,7 @@ def fit_all(
     edges_key = FitCache.edges_digest(edges) if cache is not None else None
     fitted: dict[str, Fitted] = {}
     unions: dict[str, np.ndarray] = {}
+    everything = masks.union()
     for body in masks.bodies:
         profs = labels.profiles_of[body.name]
         if not profs:
@@ -123,16 +124,19 @@ def fit_all(
             how = "the one assigned to it" if prof.name in labels.forced else "the largest of its kind"
             warnings.append(f"{body.name}: {len(profs)} profiles; modeled from {how} ({prof.name})")
         union = unions[body.name] = body.mask | prof.mask
+        # The other parts' pixels: one in front (a mug's handle) hides this body's
+        # outline behind it, and the sections are measured across it.
+        occluders = _around(everything & ~union, union) if options.occlusion else None
         try:
             p_curved, end = curved.get(body.name), ends.get(body.name)
 
-            def fit(body=body, prof=prof, union=union, p_curved=p_curved, end=end) -> Fitted:
-                return fit_body(body, prof, union, k, p_curved, options, edges=edges, end=end)
+            def fit(body=body, prof=prof, union=union, p_curved=p_curved, end=end, occ=occluders) -> Fitted:
+                return fit_body(body, prof, union, k, p_curved, options, edges=edges, end=end, occluders=occ)
 
             if cache is None:
                 fitted[body.name] = fit()
             else:
-                key = cache.key(body, prof, k, p_curved, options, edges_key, end=end)
+                key = cache.key(body, prof, k, p_curved, options, edges_key, end=end, occluders=occluders)
                 fitted[body.name] = cache.fitted(key, fit)
             fitted[body.name].profile_mask = prof.name
         except FIT_FAILURES as err:  # a degenerate profile: model the body without it
@@ -148,6 +152,25 @@ def fit_all(
     for cluster in clusters:
         snap_coaxial(fitted, cluster)
     return list(fitted.values()), clusters
+
+
+#: Other parts' pixels count as a body's occluders within this many pixels of its box.
+OCCLUDER_PAD_PX = 8
+
+
+def _around(pixels: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``pixels`` within ``mask``'s bounding box grown by :data:`OCCLUDER_PAD_PX`, none
+    elsewhere. A run across the body that goes on across another part can come back onto
+    the body only inside its box, so parts elsewhere change nothing, and the studio's
+    cached fit of the body stays valid when they are edited."""
+    ys, xs = np.nonzero(mask)
+    out = np.zeros_like(pixels)
+    if len(ys):
+        pad = OCCLUDER_PAD_PX
+        y0, y1 = max(0, ys.min() - pad), ys.max() + pad + 1
+        x0, x1 = max(0, xs.min() - pad), xs.max() + pad + 1
+        out[y0:y1, x0:x1] = pixels[y0:y1, x0:x1]
+    return out
 
 
 def _fit_profileless(

@@ -109,6 +109,55 @@ def mask_runs(
     return neg, pos
 
 
+def visible_runs(
+    mask: np.ndarray, occluders: np.ndarray, origins: np.ndarray, directions: np.ndarray, step: float = 0.5
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`mask_runs` where other parts may hide the mask's part: (m,) ``neg``, ``pos``
+    and whether each end is hidden.
+
+    A part in front (a mug's handle across its body) cuts the mask's run in two, and one
+    across the part's outline hides where that outline is. So the run goes on across the
+    ``occluders`` (other parts' pixels) and ends at the last samples on ``mask`` itself,
+    and an end is *hidden* where an occluder or the photo's border lies just beyond it:
+    it tells only that the outline is no nearer. A line whose origin lies on an occluder
+    counts where ``mask`` lies on both sides of it; NaN elsewhere, as in
+    :func:`mask_runs`."""
+    h, w = mask.shape
+    span = float(np.hypot(h, w))
+    s = np.arange(-span, span, step)
+    n = len(s)
+    pts = origins[:, None, :] + s[None, :, None] * directions[:, None, :]
+    xi, yi = np.floor(pts[..., 0]).astype(int), np.floor(pts[..., 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    own = np.zeros(ok.shape, dtype=bool)
+    own[ok] = mask[yi[ok], xi[ok]]
+    cover = own.copy()
+    cover[ok] |= occluders[yi[ok], xi[ok]]
+    mid = n // 2
+    idx = np.arange(n)
+    near = RUN_ORIGIN_PX / step
+    dist = np.where(cover, np.abs(idx - mid), n + 1)
+    c = np.argmin(dist, axis=1)
+    rows = np.arange(len(c))
+    lo = np.where(~cover & (idx[None, :] < c[:, None]), idx[None, :], -1).max(axis=1) + 1
+    hi = np.where(~cover & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
+    on = own & (idx[None, :] >= lo[:, None]) & (idx[None, :] <= hi[:, None])
+    first, last = np.argmax(on, axis=1), n - 1 - np.argmax(on[:, ::-1], axis=1)
+    found = cover[rows, c] & (np.abs(c - mid) <= near) & on.any(axis=1) & (first <= mid + near) & (last >= mid - near)
+    # Just beyond each end: an occluder (the run was trimmed back) or off the photo.
+    before, after = np.clip(first - 1, 0, n - 1), np.clip(last + 1, 0, n - 1)
+    hidden_neg = (first > lo) | (first == 0) | ~ok[rows, before]
+    hidden_pos = (last < hi) | (last == n - 1) | ~ok[rows, after]
+    neg = np.where(found, s[first] - step / 2, np.nan)
+    pos = np.where(found, s[last] + step / 2, np.nan)
+    return neg, pos, found & hidden_neg, found & hidden_pos
+
+
+#: A line's origin counts as on the mask (or, with occluders, as between its samples)
+#: within this many pixels of it.
+RUN_ORIGIN_PX = 3.0
+
+
 #: The image-edge term (paper §5.4). Along each frame's line across the projected axis,
 #: each end of the mask's run looks for the photo's edge within this many pixels of it,
 #: outwards (a mask that stops short) or inwards (one that bleeds over the background) ...
@@ -259,6 +308,35 @@ def section_outlines(
     return centres[:, None, :] + a[None, :, None] * u[:, None, :] + b[None, :, None] * v[:, None, :]
 
 
+def _frame_runs(mask, occluders, hidden_ends: bool, c2, across):
+    """Each frame's run across the axis (``neg``, ``pos``) and which of its ends are the
+    outline seen (:func:`visible_runs` with ``occluders``, else :func:`mask_runs`)."""
+    every = np.ones(len(c2), dtype=bool)
+    if occluders is None:
+        neg, pos = mask_runs(mask, c2, across)
+        return neg, pos, every, every
+    neg, pos, hidden_neg, hidden_pos = visible_runs(mask, occluders, c2, across)
+    if not hidden_ends:
+        return neg, pos, every, every
+    return neg, pos, ~hidden_neg, ~hidden_pos
+
+
+def _sized(k, pts, tang, ref, half, c2, across, neg, pos, seen_neg, seen_pos) -> np.ndarray:
+    """Each frame's section size whose projection spans its run's seen ends (both: the
+    run's width against the section's extent across the axis); NaN where none is seen."""
+    width = np.where(seen_neg, -neg, 0.0) + np.where(seen_pos, pos, 0.0)
+    unit = section_outlines(pts, tang, ref, half)
+    lo, hi = _span(k, unit, c2, across)
+    extent = np.where(seen_neg, -lo, 0.0) + np.where(seen_pos, hi, 0.0)
+    good = np.isfinite(width) & (extent > 1e-9) & (seen_neg | seen_pos)
+    # Projected extent is nearly linear in the section size: two fixed-point steps.
+    size = np.where(good, width / np.where(good, extent, 1.0), np.nan)
+    scaled = pts[:, None, :] + np.nan_to_num(size)[:, None, None] * (unit - pts[:, None, :])
+    lo, hi = _span(k, scaled, c2, across)
+    extent = np.where(seen_neg, -lo, 0.0) + np.where(seen_pos, hi, 0.0)
+    return np.where(good, size * width / np.maximum(extent, 1e-9), np.nan)
+
+
 def sweep_axis(
     axis: np.ndarray,
     mask: np.ndarray,
@@ -272,6 +350,8 @@ def sweep_axis(
     inscribed_end: bool = False,
     recentre: np.ndarray | None = None,
     edges: np.ndarray | None = None,
+    occluders: np.ndarray | None = None,
+    hidden_ends: bool = False,
 ) -> SweptAxis:
     """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
 
@@ -287,6 +367,11 @@ def sweep_axis(
     frame's run across the axis is then moved towards the edges near its ends
     (:func:`edge_runs`) before the size is fitted to it; the first frame stays the
     profile's. None: the mask alone.
+    ``occluders``: other parts' pixels, which the runs across the axis go on across
+    (:func:`visible_runs`); None: the mask's own runs. ``hidden_ends``: and a frame whose
+    run has one end hidden by them, or by the photo's border, is sized from its other
+    side alone (about the projected centre, through the section's own projection); one
+    with both ends hidden is not measured.
     """
     from recognition.modeling.axis import resample
 
@@ -304,20 +389,12 @@ def sweep_axis(
     # Every frame at once (one pass over the mask, one projection of all sections).
     idx = np.arange(frames)
     across, d2n = _across(c2, np.maximum(idx - 1, 0), np.minimum(idx + 1, frames - 1))
-    neg, pos = mask_runs(mask, c2, across)
+    neg, pos, seen_neg, seen_pos = _frame_runs(mask, occluders, hidden_ends, c2, across)
     if edges is not None:
         neg, pos = edge_runs(edges, c2, across, neg, pos, along=EDGE_ALONG_FRAMES)
-    width = pos - neg
-    unit = section_outlines(pts, tang, ref, half)
-    lo, hi = _span(k, unit, c2, across)
-    extent = hi - lo
-    good = (d2n >= 1e-9) & np.isfinite(width) & (extent > 1e-9)
+    size = _sized(k, pts, tang, ref, half, c2, across, neg, pos, seen_neg, seen_pos)
+    good = (d2n >= 1e-9) & np.isfinite(size)
     good[0] = False
-    # Projected extent is nearly linear in the section size: two fixed-point steps.
-    size = np.where(good, width / np.where(good, extent, 1.0), np.nan)
-    scaled = pts[:, None, :] + np.nan_to_num(size)[:, None, None] * (unit - pts[:, None, :])
-    lo, hi = _span(k, scaled, c2, across)
-    size = size * width / np.maximum(hi - lo, 1e-9)
     sizes[good] = size[good]
     valid = np.isfinite(sizes)
     if valid.sum() < 2:
@@ -331,7 +408,9 @@ def sweep_axis(
             zone = held != sizes
             if zone.any():
                 guess = np.where(zone, held, np.nan)[1:]
-                ins = _inscribed(mask, k, pts[1:], tang[1:], ref, half, 0.5 * guess * 1.0001)
+                # A section behind another part is not outside the mask there.
+                seen = mask if occluders is None else mask | occluders
+                ins = _inscribed(seen, k, pts[1:], tang[1:], ref, half, 0.5 * guess * 1.0001)
                 ins = np.concatenate([[np.nan], ins])
                 held = np.where(zone & np.isfinite(ins), np.minimum(held, ins), held)
         sizes = held

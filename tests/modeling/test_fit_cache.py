@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 
-from recognition.masks import MaskSet, read_masks
+from recognition.masks import Instance, MaskClass, MaskSet, read_masks
 from recognition.modeling.fit_cache import FitCache
 from recognition.modeling.stage import fit_parts, graph_from_fit
 from tests.helpers import ROOT
@@ -45,13 +45,32 @@ def test_a_cached_fit_is_the_fit_without_the_cache():
     assert graph_from_fit(again).graph == graph_from_fit(plain).graph
 
 
-def test_deleting_the_handle_keeps_the_bodys_fit_and_the_result():
+def _with_far_part(masks: MaskSet) -> MaskSet:
+    """The mug and a small body in the photo's corner, far from the mug's box."""
+    far = np.zeros((masks.height, masks.width), dtype=bool)
+    far[4:40, 4:24] = True
+    extra = Instance(MaskClass.CYLINDER_BODY, 9, far, "far")
+    return MaskSet(masks.width, masks.height, (*masks.instances, extra), masks.warnings)
+
+
+def test_deleting_a_part_away_from_the_body_keeps_the_bodys_fit_and_the_result():
+    masks, cache = _with_far_part(_masks()), FitCache()
+    fit_parts(masks, focal_px=FOCAL, cache=cache)
+    fewer = _without(masks, "cylinder_body_9")
+    got = fit_parts(fewer, focal_px=FOCAL, cache=cache)
+    assert cache.hits == 1
+    _same_fits(fit_parts(fewer, focal_px=FOCAL), got)
+
+
+def test_deleting_the_handle_fits_the_body_anew():
+    """The handle lies against the body and may hide its outline (the body's sections are
+    measured across it), so the body's fit depends on it."""
     masks, cache = _masks(), FitCache()
     whole = fit_parts(masks, focal_px=FOCAL, cache=cache)
     handle = next(f.body.name for f in whole.fitted if f.profile_mask is None)
     fewer = _without(masks, handle)
     got = fit_parts(fewer, focal_px=FOCAL, cache=cache)
-    assert cache.hits == 1
+    assert (cache.misses, cache.hits) == (2, 0)
     _same_fits(fit_parts(fewer, focal_px=FOCAL), got)
 
 
