@@ -131,13 +131,13 @@ def fit_body(
     path2 = _skeleton_from_profile(union, profile.mask, start2)
     u2 = k.project(np.array([start, start + a * size0]))
     straight, sure = _reads_straight(path2, start2, u2, p_curved)
-    kind = PartKind.CYLINDER if cyl else PartKind.CUBOID
     if box_len is not None:
         # The box fit already placed the axis against the body's outline.
         a_line, ref_line = a, ref
     else:
         a_line, ref_line = _line_axis(a, ref, start, start2, body.mask & ~profile.mask, k)
     end2 = None if end is None else np.asarray(end, dtype=float)
+    cap = profile.mask if options.occlusion else None
 
     def line(e: np.ndarray | None) -> Fitted:
         if box_len is not None:
@@ -149,9 +149,9 @@ def fit_body(
             swept = box_sweep(union, k, start, a_line, ref_line, box_len, box_taper, prof)
         else:
             swept = straight_sweep(
-                union, k, start, a_line, ref_line, size0, half, edges=e, end=end2, occluders=occluders
+                union, k, start, a_line, ref_line, size0, half, edges=e, end=end2, occluders=occluders, cap=cap
             )
-        return Fitted(body, kind, swept, ref_line, True, prof)
+        return Fitted(body, _kind(cyl), swept, ref_line, True, prof)
 
     if straight:
         return line(edges)
@@ -171,7 +171,7 @@ def fit_body(
     swept, ref = lift_in_best_plane(
         path2, start, planes if options.plane_search else planes[:1], union, k, size0, half, recentre=options.recentre
     )
-    curved_fit = Fitted(body, kind, swept, ref, False, prof)
+    curved_fit = Fitted(body, _kind(cyl), swept, ref, False, prof)
     if sure:
         return curved_fit
     # The curved sweep is fitted to the mask alone, and so is the straight one it is
@@ -180,6 +180,10 @@ def fit_body(
     if silhouette_iou([curved_fit], k, union) > silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit if edges is None else line(edges)
+
+
+def _kind(cyl: bool) -> PartKind:
+    return PartKind.CYLINDER if cyl else PartKind.CUBOID
 
 
 def _reads_straight(path2: np.ndarray, start2: np.ndarray, u2: np.ndarray, p_curved: float | None) -> tuple[bool, bool]:
@@ -357,7 +361,7 @@ def _rim_centre(k: Intrinsics, centre: np.ndarray, a: np.ndarray, ref: np.ndarra
     return np.array([cx, cy])
 
 
-def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray, occluders=None) -> float | None:
+def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray, occluders=None, cap=None) -> float | None:
     """The straight axis's length whose far end is seen at ``end2`` (2,): a box face's
     centre is seen where its diagonals cross, at its centre's image
     (:func:`length_to_pixel`); a round end's centre is seen where its ellipse's centre
@@ -367,7 +371,9 @@ def _length_to_end(union, k, start, a, ref, size0, half, end2: np.ndarray, occlu
     if t is None or half is not None:
         return t
     for _ in range(END_ROUNDS):
-        swept = sweep_axis(np.array([start, start + a * t]), union, k, ref=ref, size0=size0, occluders=occluders)
+        swept = sweep_axis(
+            np.array([start, start + a * t]), union, k, ref=ref, size0=size0, occluders=occluders, cap=cap
+        )
         far = start + a * t
         offset = _rim_centre(k, far, a, ref, float(swept.sizes[-1])) - k.project(far[None])[0]
         if not np.isfinite(offset).all():
@@ -391,6 +397,7 @@ def straight_sweep(
     edges: np.ndarray | None = None,
     end: np.ndarray | None = None,
     occluders: np.ndarray | None = None,
+    cap: np.ndarray | None = None,
 ) -> SweptAxis:
     """Sweep along the profile's normal, ending where the projected end cap meets the mask.
 
@@ -406,27 +413,21 @@ def straight_sweep(
     (a handle in front does not cut them short), and the final sweep sizes a section
     whose outline one of them hides on one side from the other side (sizes read so from
     the end-cap loop's sweeps moved the lengths: generated mugs' came out shorter or
-    longer). The length search on the downsized mask runs without them."""
+    longer). The length search on the downsized mask runs without them. ``cap``: the
+    profile's mask; frames whose run is the end face's chord are not measured
+    (:func:`~recognition.modeling.sweep.sweep_axis`)."""
     hidden = occluders is not None
-    t_known = None if end is None else _length_to_end(union, k, start, a, ref, size0, half, end, occluders)
+
+    def sweep(t: float, **final) -> SweptAxis:
+        axis3 = np.array([start, start + a * t])
+        return sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half, occluders=occluders, cap=cap, **final)
+
+    t_known = None if end is None else _length_to_end(union, k, start, a, ref, size0, half, end, occluders, cap)
     if t_known is not None:
-        axis3 = np.array([start, start + a * t_known])
-        return sweep_axis(
-            axis3,
-            union,
-            k,
-            ref=ref,
-            size0=size0,
-            half=half,
-            inscribed_end=True,
-            edges=edges,
-            occluders=occluders,
-            hidden_ends=hidden,
-        )
+        return sweep(t_known, inscribed_end=True, edges=edges, hidden_ends=hidden)
     scale_len = REFERENCE_DEPTH * max(union.shape) / k.f * 2
     t_exit = _line_exit(union, k, start, a, scale_len)
-    axis3 = np.array([start, start + a * max(t_exit, 1e-3 * scale_len)])
-    swept = sweep_axis(axis3, union, k, ref=ref, size0=size0, half=half, occluders=occluders)
+    swept = sweep(max(t_exit, 1e-3 * scale_len))
     exit2 = k.project((start + a * t_exit)[None])[0]
     for _ in range(3):  # the end cap's size and the end's place depend on each other
         end = swept.centres[-1]
@@ -439,23 +440,10 @@ def straight_sweep(
         ts = np.linspace(0.02 * t_exit, t_exit, 200)
         proj = k.project(start + np.outer(ts, a))
         t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
-        swept = sweep_axis(
-            np.array([start, start + a * t_end]), union, k, ref=ref, size0=size0, half=half, occluders=occluders
-        )
+        swept = sweep(t_end)
     if half is None:
         t_end = _tuned_length(union, k, start, a, ref, size0, t_end)
-    return sweep_axis(
-        np.array([start, start + a * t_end]),
-        union,
-        k,
-        ref=ref,
-        size0=size0,
-        half=half,
-        inscribed_end=True,
-        edges=edges,
-        occluders=occluders,
-        hidden_ends=hidden,
-    )
+    return sweep(t_end, inscribed_end=True, edges=edges, hidden_ends=hidden)
 
 
 #: Lengths tried, as multiples of the end-cap estimate, by :func:`_tuned_length`.

@@ -36,9 +36,11 @@ class ModelingOptions:
     ``plane_search``: a curved axis is lifted onto the plane about the profile's axis
     whose sweep has the steadiest sizes; off, onto the first candidate (the plane that
     faces the camera).
-    ``occlusion``: the other parts' pixels do not cut a straight body's sections short
-    (a mug's handle seen in front of it; :func:`recognition.modeling.sweep.mask_runs`);
-    off, each section is the body's own mask's run.
+    ``occlusion``: what hides a straight body's outline is not taken for it: the other
+    parts' pixels do not cut its sections short (a mug's handle seen in front of it),
+    and the end face it starts from, seen from above, does not widen the sections just
+    behind it (:func:`recognition.modeling.sweep.sweep_axis`); off, each section is the
+    body's own mask's run.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     """

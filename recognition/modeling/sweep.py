@@ -308,17 +308,51 @@ def section_outlines(
     return centres[:, None, :] + a[None, :, None] * u[:, None, :] + b[None, :, None] * v[:, None, :]
 
 
-def _frame_runs(mask, occluders, hidden_ends: bool, c2, across):
+def _frame_runs(mask, occluders, hidden_ends: bool, cap, c2, across):
     """Each frame's run across the axis (``neg``, ``pos``) and which of its ends are the
-    outline seen (:func:`visible_runs` with ``occluders``, else :func:`mask_runs`)."""
+    outline seen (:func:`visible_runs` with ``occluders``, else :func:`mask_runs`),
+    without those that are the end face ``cap``'s chord (:func:`_off_cap`)."""
     every = np.ones(len(c2), dtype=bool)
+    seen_neg = seen_pos = every
     if occluders is None:
         neg, pos = mask_runs(mask, c2, across)
-        return neg, pos, every, every
-    neg, pos, hidden_neg, hidden_pos = visible_runs(mask, occluders, c2, across)
-    if not hidden_ends:
-        return neg, pos, every, every
-    return neg, pos, ~hidden_neg, ~hidden_pos
+    else:
+        neg, pos, hidden_neg, hidden_pos = visible_runs(mask, occluders, c2, across)
+        if hidden_ends:
+            seen_neg, seen_pos = ~hidden_neg, ~hidden_pos
+    if cap is not None:
+        neg, pos = _off_cap(cap, c2, across, neg, pos)
+    return neg, pos, seen_neg, seen_pos
+
+
+def _filled(sizes: np.ndarray, size0: float) -> np.ndarray:
+    """Frames not measured take their size between the nearest measured ones (all of
+    them ``size0`` with fewer than two)."""
+    valid = np.isfinite(sizes)
+    if valid.sum() < 2:
+        return np.full_like(sizes, size0)
+    idx = np.arange(len(sizes))
+    return np.interp(idx, idx[valid], sizes[valid])
+
+
+def _off_cap(cap: np.ndarray, c2, across, neg, pos) -> tuple[np.ndarray, np.ndarray]:
+    """The runs with those of frames past the first whose two ends both lie on the end
+    face ``cap`` (a pixel inside each end) set to NaN. Seen from above, the sections just
+    below the rim hide behind the top face: the run there is the face's chord, as wide
+    as the rim, whatever the section's size (a cup narrowing downwards came out wider
+    there). Such frames take their size between the profile's and the first measured
+    frame's."""
+    h, w = cap.shape
+
+    def on_cap(ends: np.ndarray) -> np.ndarray:
+        p = c2 + np.nan_to_num(ends)[:, None] * across
+        xi = np.clip(np.floor(p[:, 0]).astype(int), 0, w - 1)
+        yi = np.clip(np.floor(p[:, 1]).astype(int), 0, h - 1)
+        return cap[yi, xi]
+
+    chord = np.isfinite(neg) & on_cap(neg + 1.0) & on_cap(pos - 1.0)
+    chord[0] = False
+    return np.where(chord, np.nan, neg), np.where(chord, np.nan, pos)
 
 
 def _sized(k, pts, tang, ref, half, c2, across, neg, pos, seen_neg, seen_pos) -> np.ndarray:
@@ -352,6 +386,7 @@ def sweep_axis(
     edges: np.ndarray | None = None,
     occluders: np.ndarray | None = None,
     hidden_ends: bool = False,
+    cap: np.ndarray | None = None,
 ) -> SweptAxis:
     """Fit per-frame sizes along a 3D polyline ``axis`` (p, 3) against ``mask``.
 
@@ -371,7 +406,9 @@ def sweep_axis(
     (:func:`visible_runs`); None: the mask's own runs. ``hidden_ends``: and a frame whose
     run has one end hidden by them, or by the photo's border, is sized from its other
     side alone (about the projected centre, through the section's own projection); one
-    with both ends hidden is not measured.
+    with both ends hidden is not measured. ``cap``: the mask of the end face the sweep
+    starts from (its profile); a frame whose run ends both lie on it is not measured
+    (:func:`_off_cap`).
     """
     from recognition.modeling.axis import resample
 
@@ -389,19 +426,14 @@ def sweep_axis(
     # Every frame at once (one pass over the mask, one projection of all sections).
     idx = np.arange(frames)
     across, d2n = _across(c2, np.maximum(idx - 1, 0), np.minimum(idx + 1, frames - 1))
-    neg, pos, seen_neg, seen_pos = _frame_runs(mask, occluders, hidden_ends, c2, across)
+    neg, pos, seen_neg, seen_pos = _frame_runs(mask, occluders, hidden_ends, cap, c2, across)
     if edges is not None:
         neg, pos = edge_runs(edges, c2, across, neg, pos, along=EDGE_ALONG_FRAMES)
     size = _sized(k, pts, tang, ref, half, c2, across, neg, pos, seen_neg, seen_pos)
     good = (d2n >= 1e-9) & np.isfinite(size)
     good[0] = False
     sizes[good] = size[good]
-    valid = np.isfinite(sizes)
-    if valid.sum() < 2:
-        sizes[:] = size0
-    else:
-        idx = np.arange(frames)
-        sizes = np.interp(idx, idx[valid], sizes[valid])
+    sizes = _filled(sizes, size0)
     if hold_end:
         held = _hold_end(pts, tang, c2, sizes, k, ref, half)
         if inscribed_end:

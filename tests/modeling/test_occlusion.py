@@ -1,6 +1,7 @@
-"""A body's sections measured across the parts in front of it: a mug's handle seen
-against its body does not cut the body's sections short (``ModelingOptions(occlusion=)``,
-:func:`recognition.modeling.sweep.visible_runs`)."""
+"""What hides a straight body's outline is not taken for it (``ModelingOptions(occlusion=)``):
+a mug's handle seen against its body does not cut the body's sections short
+(:func:`recognition.modeling.sweep.visible_runs`), and a cup's top face seen from above
+does not widen the sections just below its rim."""
 
 from __future__ import annotations
 
@@ -66,16 +67,11 @@ def test_a_line_with_the_mask_on_one_side_only_is_not_measured():
     assert np.isnan(_runs(body, np.zeros_like(body), x=70.0)[0])
 
 
-def _mug(tmp_path: Path, seed: int):
-    write_scene(SynthConfig(count=1, seed=seed, size=256, families=("mug",), clutter=False), 0, tmp_path)
-    return tmp_path / "scene_000000"
-
-
-@pytest.mark.parametrize("seed", [10, 16])
-def test_a_mug_seen_behind_its_handle_keeps_its_width(tmp_path, seed):
-    """Generated mugs whose handle is seen in front of the body's lower half: without the
-    rule the body narrows behind it and its silhouette and 3D error suffer."""
-    d = _mug(tmp_path, seed)
+def _scores(tmp_path: Path, family: str, seed: int) -> dict[bool, tuple[float, float]]:
+    """A clutter-free generated scene modeled from its true masks (focal given), without
+    and with the rule: occlusion -> (silhouette IoU, 3D error)."""
+    write_scene(SynthConfig(count=1, seed=seed, size=256, families=(family,), clutter=False), 0, tmp_path)
+    d = tmp_path / "scene_000000"
     truth, masks = load_graph(d / "parts.json"), read_masks(d / "masks")
     gt = np.load(d / "gt.npz")
     scores = {}
@@ -84,8 +80,25 @@ def test_a_mug_seen_behind_its_handle_keeps_its_width(tmp_path, seed):
         pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, rng)
         graph = model_from_masks(masks, focal_px=truth.camera.fx, options=ModelingOptions(occlusion=occlusion)).graph
         scores[occlusion] = (mask_iou(model_silhouette(graph), masks.union()), chamfer_error(graph, pts, rng))
-    (iou_off, err_off), (iou_on, err_on) = scores[False], scores[True]
+    return scores
+
+
+@pytest.mark.parametrize("seed", [10, 16])
+def test_a_mug_seen_behind_its_handle_keeps_its_width(tmp_path, seed):
+    """Generated mugs whose handle is seen in front of the body's lower half: without the
+    rule the body narrows behind it and its silhouette and 3D error suffer."""
+    (iou_off, err_off), (iou_on, err_on) = _scores(tmp_path, "mug", seed).values()
     assert iou_on > iou_off + 0.04
     assert iou_on > 0.9
     assert err_on < 0.7 * err_off
     assert err_on < 0.02
+
+
+@pytest.mark.parametrize("seed", [4, 11])
+def test_a_cup_seen_from_above_narrows_behind_its_rim(tmp_path, seed):
+    """Generated cups narrowing downwards, seen from above: the top face hides the
+    sections just below the rim, whose runs are the face's chord; measured, they made
+    the cup wider there."""
+    (iou_off, err_off), (iou_on, err_on) = _scores(tmp_path, "cup", seed).values()
+    assert iou_on > iou_off + 0.01
+    assert err_on < 0.85 * err_off

@@ -399,7 +399,9 @@ def test_a_user_erases_and_paints_a_mask_with_the_brush(browser, tmp_path):
         v = page.settled(v)
         assert page.message() == f"Painted {HANDLE_MASK} (brush radius 6 px); the model has 2 parts now."
         assert page.axis_mm("handle_0") == pytest.approx(whole, rel=0.1)
-        assert 2500 < page.mask_pixels(HANDLE_MASK) < 3000 and page.confidence("handle_0") >= 0.9
+        # Trusted again, far above the flag (LOW_CONFIDENCE, 0.5): 0.89 since the body's
+        # sections are measured across the handle (0.9 or more before).
+        assert 2500 < page.mask_pixels(HANDLE_MASK) < 3000 and page.confidence("handle_0") >= 0.85
         page.shot("14-handle-arm-painted-back")
 
         page.find("#undo").click()
