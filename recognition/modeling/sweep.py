@@ -78,20 +78,28 @@ def mask_run(
     return None if np.isnan(lo[0]) else (float(lo[0]), float(hi[0]))
 
 
+def _line_samples(mask: np.ndarray, origins: np.ndarray, directions: np.ndarray, step: float):
+    """Samples every ``step`` pixels along each line, over the photo's diagonal both
+    ways: their offsets (n,), and per line (m, n) whether each lies in the photo, its
+    pixel (x, y) and whether it is on ``mask``."""
+    h, w = mask.shape
+    span = float(np.hypot(h, w))
+    s = np.arange(-span, span, step)
+    pts = origins[:, None, :] + s[None, :, None] * directions[:, None, :]
+    xi, yi = np.floor(pts[..., 0]).astype(int), np.floor(pts[..., 1]).astype(int)
+    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    on = np.zeros(ok.shape, dtype=bool)
+    on[ok] = mask[yi[ok], xi[ok]]
+    return s, ok, xi, yi, on
+
+
 def mask_runs(
     mask: np.ndarray, origins: np.ndarray, directions: np.ndarray, step: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`mask_run` for many lines at once: (m,) ``neg`` and ``pos`` extents, NaN
     where a line's origin is off the mask (the sweep's frames, in one pass)."""
-    h, w = mask.shape
-    span = float(np.hypot(h, w))
-    s = np.arange(-span, span, step)
+    s, _, _, _, inside = _line_samples(mask, origins, directions, step)
     n = len(s)
-    pts = origins[:, None, :] + s[None, :, None] * directions[:, None, :]
-    xi, yi = np.floor(pts[..., 0]).astype(int), np.floor(pts[..., 1]).astype(int)
-    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    inside = np.zeros(ok.shape, dtype=bool)
-    inside[ok] = mask[yi[ok], xi[ok]]
     mid = n // 2
     idx = np.arange(n)
     # Start from the sample nearest the origin that is inside (the lower index on a tie,
@@ -122,15 +130,8 @@ def visible_runs(
     it tells only that the outline is no nearer. A line whose origin lies on an occluder
     counts where ``mask`` lies on both sides of it; NaN elsewhere, as in
     :func:`mask_runs`."""
-    h, w = mask.shape
-    span = float(np.hypot(h, w))
-    s = np.arange(-span, span, step)
+    s, ok, xi, yi, own = _line_samples(mask, origins, directions, step)
     n = len(s)
-    pts = origins[:, None, :] + s[None, :, None] * directions[:, None, :]
-    xi, yi = np.floor(pts[..., 0]).astype(int), np.floor(pts[..., 1]).astype(int)
-    ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    own = np.zeros(ok.shape, dtype=bool)
-    own[ok] = mask[yi[ok], xi[ok]]
     cover = own.copy()
     cover[ok] |= occluders[yi[ok], xi[ok]]
     mid = n // 2
