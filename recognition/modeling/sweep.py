@@ -78,6 +78,11 @@ def mask_run(
     return None if np.isnan(lo[0]) else (float(lo[0]), float(hi[0]))
 
 
+#: A line's origin counts as on the mask (with occluders: as between its samples) within
+#: this many pixels of it.
+RUN_ORIGIN_PX = 3.0
+
+
 def _line_samples(mask: np.ndarray, origins: np.ndarray, directions: np.ndarray, step: float):
     """Samples every ``step`` pixels along each line, over the photo's diagonal both
     ways: their offsets (n,), and per line (m, n) whether each lies in the photo, its
@@ -106,7 +111,7 @@ def mask_runs(
     # as argmin takes the first).
     dist = np.where(inside, np.abs(idx - mid), n + 1)
     c = np.argmin(dist, axis=1)
-    found = inside[np.arange(len(c)), c] & (np.abs(c - mid) * step <= 3)
+    found = inside[np.arange(len(c)), c] & (np.abs(c - mid) * step <= RUN_ORIGIN_PX)
     # The run through c: from after the last outside sample before it to before the
     # first one after it.
     outside = ~inside
@@ -137,6 +142,7 @@ def visible_runs(
     mid = n // 2
     idx = np.arange(n)
     near = RUN_ORIGIN_PX / step
+    # As in mask_runs: from the covered sample nearest the origin.
     dist = np.where(cover, np.abs(idx - mid), n + 1)
     c = np.argmin(dist, axis=1)
     rows = np.arange(len(c))
@@ -144,7 +150,8 @@ def visible_runs(
     hi = np.where(~cover & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
     on = own & (idx[None, :] >= lo[:, None]) & (idx[None, :] <= hi[:, None])
     first, last = np.argmax(on, axis=1), n - 1 - np.argmax(on[:, ::-1], axis=1)
-    found = cover[rows, c] & (np.abs(c - mid) <= near) & on.any(axis=1) & (first <= mid + near) & (last >= mid - near)
+    found = cover[rows, c] & (np.abs(c - mid) * step <= RUN_ORIGIN_PX) & on.any(axis=1)
+    found &= (first <= mid + near) & (last >= mid - near)
     # Just beyond each end: an occluder (the run was trimmed back) or off the photo.
     before, after = np.clip(first - 1, 0, n - 1), np.clip(last + 1, 0, n - 1)
     hidden_neg = (first > lo) | (first == 0) | ~ok[rows, before]
@@ -152,11 +159,6 @@ def visible_runs(
     neg = np.where(found, s[first] - step / 2, np.nan)
     pos = np.where(found, s[last] + step / 2, np.nan)
     return neg, pos, found & hidden_neg, found & hidden_pos
-
-
-#: A line's origin counts as on the mask (or, with occluders, as between its samples)
-#: within this many pixels of it.
-RUN_ORIGIN_PX = 3.0
 
 
 #: The image-edge term (paper §5.4). Along each frame's line across the projected axis,
