@@ -105,21 +105,28 @@ def mask_runs(
     where a line's origin is off the mask (the sweep's frames, in one pass)."""
     s, _, _, _, inside = _line_samples(mask, origins, directions, step)
     n = len(s)
-    mid = n // 2
-    idx = np.arange(n)
-    # Start from the sample nearest the origin that is inside (the lower index on a tie,
-    # as argmin takes the first).
-    dist = np.where(inside, np.abs(idx - mid), n + 1)
-    c = np.argmin(dist, axis=1)
-    found = inside[np.arange(len(c)), c] & (np.abs(c - mid) * step <= RUN_ORIGIN_PX)
-    # The run through c: from after the last outside sample before it to before the
-    # first one after it.
-    outside = ~inside
-    lo = np.where(outside & (idx[None, :] < c[:, None]), idx[None, :], -1).max(axis=1) + 1
-    hi = np.where(outside & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
+    _, lo, hi, found = _run_near_origin(inside, step)
     neg = np.where(found, s[lo] - step / 2, np.nan)
     pos = np.where(found, s[np.clip(hi, 0, n - 1)] + step / 2, np.nan)
     return neg, pos
+
+
+def _run_near_origin(inside: np.ndarray, step: float):
+    """Per line (m, n samples, the origin at the middle one): the inside sample nearest
+    the origin ``c`` (the lower index on a tie, as argmin takes the first), the first
+    and last indices ``lo``, ``hi`` of the run of inside samples through it, and whether
+    ``c`` lies within :data:`RUN_ORIGIN_PX` of the origin."""
+    n = inside.shape[1]
+    mid = n // 2
+    idx = np.arange(n)
+    dist = np.where(inside, np.abs(idx - mid), n + 1)
+    c = np.argmin(dist, axis=1)
+    found = inside[np.arange(len(c)), c] & (np.abs(c - mid) * step <= RUN_ORIGIN_PX)
+    # From after the last outside sample before c to before the first one after it.
+    outside = ~inside
+    lo = np.where(outside & (idx[None, :] < c[:, None]), idx[None, :], -1).max(axis=1) + 1
+    hi = np.where(outside & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
+    return c, lo, hi, found
 
 
 def visible_runs(
@@ -142,16 +149,12 @@ def visible_runs(
     mid = n // 2
     idx = np.arange(n)
     near = RUN_ORIGIN_PX / step
-    # As in mask_runs: from the covered sample nearest the origin.
-    dist = np.where(cover, np.abs(idx - mid), n + 1)
-    c = np.argmin(dist, axis=1)
+    # The run of covered samples through the origin, trimmed to the mask's own.
+    c, lo, hi, found = _run_near_origin(cover, step)
     rows = np.arange(len(c))
-    lo = np.where(~cover & (idx[None, :] < c[:, None]), idx[None, :], -1).max(axis=1) + 1
-    hi = np.where(~cover & (idx[None, :] > c[:, None]), idx[None, :], n).min(axis=1) - 1
     on = own & (idx[None, :] >= lo[:, None]) & (idx[None, :] <= hi[:, None])
     first, last = np.argmax(on, axis=1), n - 1 - np.argmax(on[:, ::-1], axis=1)
-    found = cover[rows, c] & (np.abs(c - mid) * step <= RUN_ORIGIN_PX) & on.any(axis=1)
-    found &= (first <= mid + near) & (last >= mid - near)
+    found &= on.any(axis=1) & (first <= mid + near) & (last >= mid - near)
     # Just beyond each end: an occluder (the run was trimmed back) or off the photo.
     before, after = np.clip(first - 1, 0, n - 1), np.clip(last + 1, 0, n - 1)
     hidden_neg = (first > lo) | (first == 0) | ~ok[rows, before]
