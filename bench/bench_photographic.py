@@ -1,13 +1,15 @@
 """Benchmark: recognition on photographic scenes and on real photos (issue 15).
 
-    python bench/bench_photographic.py [--geonet PATH] [--refine PATH] [--no-objectness] [--no-fine] [--tag NAME] [--count 200]
-                                       [--seed 9000] [--default-count 200] [--data DIR]
+    python bench/bench_photographic.py [--geonet PATH] [--refine PATH] [--no-objectness] [--no-fine]
+                                       [--looks SCORE|off] [--tag NAME] [--count 200] [--seed 9000]
+                                       [--default-count 200] [--size 256] [--data DIR]
                                        [--real ../shared/dev-real] [--wild ../shared/dev-wild]
 
 Scores one GeoNet checkpoint (default: the shipped one; ``--geonet`` another, e.g. the
 previous release's, to put the two side by side), with the shipped refinement and
 objectness model (``--no-objectness``: without it, as before issue 15's objectness) and
-stage 1's fine pass for small objects (``--no-fine``: without it, as before), on:
+stage 1's fine pass for small objects (``--no-fine``: without it, as before) and its
+looks at objects apart as shipped (``--looks``: another seed score, or ``off``), on:
 
 1. held-out photographic scenes (``autosweep synth COUNT --seed SEED --style
    photographic``, a seed no network saw; needs the photo library): mean mask IoU,
@@ -21,7 +23,9 @@ stage 1's fine pass for small objects (``--no-fine``: without it, as before), on
    and a contact sheet of the tinted masks beside the model's overlay, to judge by eye;
    written to bench/results/recognition-wild/ and never committed (the photos are not ours).
 
-The generated sets go to a temporary folder, or to ``--data DIR``, where they are kept
+``--size`` generates both sets at another side than the 256 px the networks were trained
+at (640: an ordinary photo's, where the looks at objects apart can add detail). The
+generated sets go to a temporary folder, or to ``--data DIR``, where they are kept
 for the next run. Writes bench/results/photographic[-TAG].json and prints the Markdown rows the README quotes.
 """
 
@@ -46,7 +50,7 @@ from recognition.masks import MaskSet, load_photo, read_masks, write_masks
 from recognition.metrics import mask_iou
 from recognition.synth.engine import SynthConfig, generate
 from recognition.vision.scales import FINE_SIDE
-from recognition.vision.segment import Segmenter
+from recognition.vision.segment import LOOKS, Segmenter
 
 #: Tints of the four mask classes on the contact sheet.
 TINT = {
@@ -141,6 +145,12 @@ def main() -> None:
     ap.add_argument("--refine", type=Path, default=None, help="refinement checkpoint (default: the shipped one)")
     ap.add_argument("--no-objectness", action="store_true", help="keep every instance the network finds")
     ap.add_argument("--no-fine", action="store_true", help="stage 1 without its fine pass for small objects")
+    ap.add_argument(
+        "--looks",
+        default=None,
+        help="seed score of stage 1's looks at objects apart (recognition.vision.looks; default: the shipped"
+        " setting, 'off': none)",
+    )
     ap.add_argument("--tag", default="", help="suffix of the result file (e.g. previous)")
     ap.add_argument(
         "--data", type=Path, default=None, help="keep the generated sets here (default: a temporary folder)"
@@ -148,6 +158,7 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=200)
     ap.add_argument("--seed", type=int, default=9000)
     ap.add_argument("--default-count", type=int, default=200)
+    ap.add_argument("--size", type=int, default=256, help="the generated photos' side (ordinary photos: 640)")
     ap.add_argument("--photos", type=Path, default=ROOT / "data" / "photos")
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "dev-real")
     ap.add_argument("--wild", type=Path, default=ROOT.parent / "shared" / "dev-wild")
@@ -157,6 +168,7 @@ def main() -> None:
         refine=args.refine,
         objectness=False if args.no_objectness else None,
         fine_side=None if args.no_fine else FINE_SIDE,
+        looks=LOOKS if args.looks is None else None if args.looks == "off" else float(args.looks),
     )
     tag = f"-{args.tag}" if args.tag else ""
     out: dict = {
@@ -164,21 +176,25 @@ def main() -> None:
         "refine": str(args.refine or "shipped"),
         "objectness": not args.no_objectness,
         "fine_pass": not args.no_fine,
+        "looks": seg.looks,
     }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sets = args.data or tmp
+        # The sets' folders and commands as before at the default size.
+        size, at = (256, "") if args.size == 256 else (args.size, f"_{args.size}")
+        flag = f" --size {size}" if at else ""
         if args.count:
-            cfg = SynthConfig(args.count, args.seed, style="photographic", photos=str(args.photos))
+            cfg = SynthConfig(args.count, args.seed, size=size, style="photographic", photos=str(args.photos))
             out["photographic"] = {
-                "set": f"autosweep synth {args.count} --seed {args.seed} --style photographic",
-                **score_set(_scenes(cfg, sets / f"photo_{args.count}_{args.seed}"), seg),
+                "set": f"autosweep synth {args.count} --seed {args.seed}{flag} --style photographic",
+                **score_set(_scenes(cfg, sets / f"photo_{args.count}_{args.seed}{at}"), seg),
             }
         if args.default_count:
-            cfg = SynthConfig(args.default_count, 3000)
+            cfg = SynthConfig(args.default_count, 3000, size=size)
             out["default"] = {
-                "set": f"autosweep synth {args.default_count} --seed 3000",
-                **score_set(_scenes(cfg, sets / f"default_{args.default_count}_3000"), seg),
+                "set": f"autosweep synth {args.default_count} --seed 3000{flag}",
+                **score_set(_scenes(cfg, sets / f"default_{args.default_count}_3000{at}"), seg),
             }
         if args.real.is_dir():
             out["real"] = real_photos(args.real, seg, tmp / "real")

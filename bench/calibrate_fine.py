@@ -67,12 +67,25 @@ def choose(grid: dict[Setting, dict[str, dict]]) -> Setting:
     return max(ok, key=lambda v: sum(s["iou_mean"] for s in grid[v].values()) / len(grid[v]), default=None)
 
 
-def _search(settings: list[Setting], sets: dict, jobs: int, grid: dict) -> None:
+def search(settings: list, sets: dict, jobs: int, grid: dict, score=None) -> None:
+    """Score each of ``settings`` not yet in ``grid`` on ``sets`` with ``score(setting,
+    sets)`` (default: the fine pass's), ``jobs`` at once, into ``grid``."""
     todo = [s for s in settings if s not in grid]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for setting, result in zip(todo, pool.map(_score, todo, [sets] * len(todo)), strict=True):
+        for setting, result in zip(todo, pool.map(score or _score, todo, [sets] * len(todo)), strict=True):
             grid[setting] = result
             print(setting, {n: (s["iou_mean"], s["ap70_mean"], s["false_parts_per_photo"]) for n, s in result.items()})
+
+
+def print_grid(heading: str, grid: dict, best, label) -> None:
+    """The grid as the Markdown table the README quotes: a row per setting, named by
+    ``label(setting)`` in the first column (``heading``), the chosen one marked."""
+    first = heading.count("|") + 1
+    print(f"| {heading} | photographic IoU | AP@0.7 | false parts | default IoU | AP@0.7 | false parts |")
+    print("|" + "---:|" * (first + 6))
+    for v, s in grid.items():
+        mark = " (chosen)" if v == best else ""
+        print(f"| {label(v)}{mark} | {held_out_cells(s)}")
 
 
 def main() -> None:
@@ -83,9 +96,9 @@ def main() -> None:
     args = ap.parse_args()
     sets = {name: _scenes(args.data, name, spec, args.photos) for name, spec in HELD_OUT_SETS.items()}
     grid: dict[Setting, dict[str, dict]] = {}
-    _search([None, *((s, 0.05) for s in SCORES)], sets, args.jobs, grid)
+    search([None, *((s, 0.05) for s in SCORES)], sets, args.jobs, grid)
     floor = (choose(grid) or (FINE_MIN_SCORE, FINE_BELOW))[0]
-    _search([(floor, share) for share in SHARES], sets, args.jobs, grid)
+    search([(floor, share) for share in SHARES], sets, args.jobs, grid)
     best = choose(grid)
     out = {
         "sets": {name: _describe(spec) for name, spec in HELD_OUT_SETS.items()},
@@ -94,14 +107,9 @@ def main() -> None:
         "grid": [{"fine_min_score": v and v[0], "fine_below": v and v[1], **sets} for v, sets in grid.items()],
     }
     (ROOT / "bench" / "results" / "fine.json").write_text(json.dumps(out, indent=1) + "\n")
-    print(
-        "| FINE_MIN_SCORE | FINE_BELOW | photographic IoU | AP@0.7 | false parts | default IoU | AP@0.7 | false parts |"
+    print_grid(
+        "FINE_MIN_SCORE | FINE_BELOW", grid, best, lambda v: "no fine pass | " if v is None else f"{v[0]} | {v[1]}"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for v, s in grid.items():
-        name = "no fine pass | " if v is None else f"{v[0]} | {v[1]}"
-        mark = " (chosen)" if v == best else ""
-        print(f"| {name}{mark} | {held_out_cells(s)}")
 
 
 if __name__ == "__main__":

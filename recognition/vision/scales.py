@@ -26,7 +26,7 @@ import numpy as np
 
 from recognition.masks import MaskClass
 
-__all__ = ["FINE_BELOW", "FINE_MIN_SCORE", "FINE_SIDE", "across_scales"]
+__all__ = ["FINE_BELOW", "FINE_MIN_SCORE", "FINE_SIDE", "Candidate", "across_scales", "same_object"]
 
 #: The fine pass's longer side (the network's input at twice its training scale, which
 #: its scale augmentation, 0.75-2.0, covers).
@@ -59,15 +59,15 @@ def across_scales(coarse: Sequence[Candidate], fine: Sequence[Candidate], below:
         m = f[2] >= 0.5
         if not m.any() or m.sum() >= below * size:
             continue
-        if not any(_same(f[0], m, *k) for k in [*large, *((c[0], km) for c, km in kept)]):
+        if not any(same_object(f[0], m, *k) for k in [*large, *((c[0], km) for c, km in kept)]):
             kept.append((f, m))
     if not kept:
         return list(coarse)
-    out = [c for c, m in zip(coarse, masks_c, strict=True) if not any(_same(c[0], m, k[0], km) for k, km in kept)]
+    out = [c for c, m in zip(coarse, masks_c, strict=True) if not any(same_object(c[0], m, k[0], km) for k, km in kept)]
     return out + [k for k, _ in kept]
 
 
-def _same(ca: MaskClass, a: np.ndarray, cb: MaskClass, b: np.ndarray) -> bool:
+def same_object(ca: MaskClass, a: np.ndarray, cb: MaskClass, b: np.ndarray) -> bool:
     """Whether the instance ``a`` (class ``ca``) is the object of ``b`` (class ``cb``):
     of one layer, and at least SAME_COVER of ``a`` on ``b`` or their IoU over SAME_IOU."""
     if ca.is_body != cb.is_body:

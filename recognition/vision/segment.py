@@ -20,6 +20,7 @@ import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet, largest_piece
+from recognition.vision.looks import look_boxes, merge_looks, of_look
 from recognition.vision.objectness import Objectness, proposal_features, shipped_objectness
 from recognition.vision.scales import FINE_BELOW, FINE_MIN_SCORE, FINE_SIDE, across_scales
 
@@ -44,6 +45,11 @@ MIN_ZOOM_SHARE = 0.25
 #: and false parts per photo doubled (0.27 -> 0.56 photographic, 0.10 -> 0.16 default);
 #: at the shipped threshold the photographic mean IoU fell (docs/recognition.md).
 MIRROR = False
+#: The least score of an instance (kept by the objectness test) that seeds a look at its
+#: group of objects when the joint box is too large for the second look
+#: (recognition.vision.looks); None: no such looks. Chosen on held-out synthetic scenes
+#: at 640 px (`python bench/calibrate_looks.py`), never on real photos.
+LOOKS: float | None = None
 #: A box prompt is segmented in a crop grown by this share of the box's longer side on
 #: each side (clipped to the photo): the network sees the object's edges against some
 #: background, as in the scenes it was trained on, and the same margin on all four sides
@@ -104,7 +110,10 @@ class Segmenter:
     ``fine_side``: the longer side of the fine pass for small objects (None: no fine
     pass), ``fine_below`` and ``fine_min_score``: the instances it gives
     (:mod:`recognition.vision.scales`). ``mirror``: stage 1's coarse look and its second
-    look also on the mirrored photo (:data:`MIRROR`).
+    look also on the mirrored photo (:data:`MIRROR`). ``looks``: the least score of an
+    instance kept by the objectness test that seeds a look at its group of objects when
+    the joint box is too large for the second look (None: no such looks; :data:`LOOKS`,
+    :mod:`recognition.vision.looks`).
     """
 
     def __init__(
@@ -121,6 +130,7 @@ class Segmenter:
         fine_below: float = FINE_BELOW,
         fine_min_score: float = FINE_MIN_SCORE,
         mirror: bool = MIRROR,
+        looks: float | None = LOOKS,
     ):
         import torch
 
@@ -137,6 +147,7 @@ class Segmenter:
         self.zoom_below = zoom_below
         self.fine_side, self.fine_below, self.fine_min_score = fine_side, fine_below, fine_min_score
         self.mirror = mirror
+        self.looks = looks
         # The objectness model weighs refined masks; without the refinement it is left out.
         default = shipped_objectness() if refine is not False else None
         self.objectness = None if objectness is False else objectness or default
@@ -193,60 +204,108 @@ class Segmenter:
         cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
         return int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side))
 
-    def proposals(self, image: np.ndarray, *, fine: bool = True) -> Proposals:
-        """Stage 1 (with its second look at a small object, and its fine pass for small
-        objects unless ``fine`` is False) and the refinement: every instance above
-        ``min_score`` as ``(class, score, refined probability)`` at the working
-        resolution, before the objectness test and the layer rules."""
+    def _look(
+        self, image: np.ndarray, crop_w: tuple[float, float, float], ws: float, work_shape: tuple[int, int]
+    ) -> list[tuple[MaskClass, float, np.ndarray]]:
+        """Stage 1 on the square crop ``crop_w`` ``(x0, y0, side)`` (working pixels; the
+        working image is the photo scaled by ``ws``), enlarged to the network's input:
+        its instances on the working image."""
         import cv2
 
         from recognition.vision.instances import heads_to_instances
-        from recognition.vision.refine import image_maps, refine_mask
+
+        x0, y0, side = (round(v / ws) for v in crop_w)
+        m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
+        crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
+        out = self.heads(crop, mirror=self.mirror)
+        return _on_work(heads_to_instances(out), work_shape, self.min_score, (x0 * ws, y0 * ws, side * ws))
+
+    def proposals(self, image: np.ndarray, *, fine: bool = True) -> Proposals:
+        """Stage 1 (with its second look at a small object, and unless ``fine`` is False
+        its fine pass for small objects and, with ``looks``, its looks at objects apart)
+        and the refinement: every instance above ``min_score`` as ``(class, score,
+        refined probability)`` at the working resolution, before the objectness test and
+        the layer rules."""
+        from recognition.vision.refine import image_maps
 
         t0 = time.perf_counter()
         h, w = image.shape[:2]
         work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
+        found, joint = self._stage1(image, ws, work.shape[:2], fine)
+        t1 = time.perf_counter()
+        maps = image_maps(work) if self.refiner is not None or self.objectness is not None else None
+        probs = self._refined(found, maps)
+        seconds = {"segment": t1 - t0, "refine": time.perf_counter() - t1}
+        if fine and not joint and self.looks is not None:
+            probs = self._looked(image, Proposals(probs, work, maps, (h, w), seconds), ws)
+        return Proposals(probs, work, maps, (h, w), seconds)
+
+    def _stage1(
+        self, image: np.ndarray, ws: float, work_shape: tuple[int, int], fine: bool
+    ) -> tuple[list[tuple[MaskClass, float, np.ndarray]], bool]:
+        """Stage 1's instances on the working image (the photo scaled by ``ws``), and
+        whether they came from the second look at everything it found."""
+        from recognition.vision.instances import heads_to_instances
+
         out = self.heads(image, mirror=self.mirror)
         # Pass 2: a small object is looked at again, cropped and enlarged to the
         # network's full input (what a detector's second stage does with its boxes).
-        box = self._zoom_box(out, (h, w))
+        box = self._zoom_box(out, image.shape[:2])
         if box is None:
-            found = _on_work(heads_to_instances(out), work.shape[:2], self.min_score)
+            found = _on_work(heads_to_instances(out), work_shape, self.min_score)
         else:
             x0, y0, side = box
-            m = np.array([[1, 0, -x0], [0, 1, -y0]], np.float32)
-            crop = cv2.warpAffine(image, m, (side, side), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_REPLICATE)
-            crop_w = (x0 * ws, y0 * ws, side * ws)  # the crop in working pixels
-            found = _on_work(
-                heads_to_instances(self.heads(crop, mirror=self.mirror)), work.shape[:2], self.min_score, crop_w
-            )
+            found = self._look(image, (x0 * ws, y0 * ws, side * ws), ws, work_shape)
         if fine and self.fine_side:
             # The fine pass: small objects anywhere, each scale trusted for the sizes it
             # sees well (recognition.vision.scales).
             small = heads_to_instances(self.heads(image, self.fine_side))
-            found = across_scales(found, _on_work(small, work.shape[:2], self.fine_min_score), self.fine_below)
+            found = across_scales(found, _on_work(small, work_shape, self.fine_min_score), self.fine_below)
+        return found, box is not None
+
+    def _refined(self, found: list, maps: dict | None) -> list[tuple[MaskClass, float, np.ndarray]]:
+        from recognition.vision.refine import refine_mask
+
+        if self.refiner is None:
+            return list(found)
+        assert maps is not None  # made whenever there is a refiner
+        return [(cls, score, refine_mask(self.refiner, p, maps)) for cls, score, p in found]
+
+    def _looked(self, image: np.ndarray, found: Proposals, ws: float) -> list[tuple[MaskClass, float, np.ndarray]]:
+        """The refined instances of ``found`` with those of a look at each group of
+        objects apart (:mod:`recognition.vision.looks`): groups of the instances the
+        objectness test keeps, as the instances of their looks (a distractor looked at
+        closely is only more pieces of background). Its times are added to ``found``'s."""
+        t0 = time.perf_counter()
+        seeds = self._on_objects(found)
+        assert self.looks is not None  # called only with looks
+        side = self.net.cfg.input_size * ws  # a look never enlarges the photo
+        seen = []
+        for look in look_boxes(
+            seeds, ZOOM_MARGIN, self.zoom_below, MIN_ZOOM_SHARE, min_side=side, min_score=self.looks
+        ):
+            seen += [c for c in self._look(image, look.crop, ws, found.work.shape[:2]) if of_look(c[2], look)]
         t1 = time.perf_counter()
-        maps = image_maps(work) if self.refiner is not None or self.objectness is not None else None
-        probs = []
-        for cls, score, p in found:
-            if self.refiner is not None:
-                assert maps is not None  # made whenever there is a refiner
-                p = refine_mask(self.refiner, p, maps)
-            probs.append((cls, score, p))
-        t2 = time.perf_counter()
-        return Proposals(probs, work, maps, (h, w), {"segment": t1 - t0, "refine": t2 - t1})
+        seen = self._refined(seen, found.maps)
+        found.seconds["segment"] += t1 - t0
+        found.seconds["refine"] += time.perf_counter() - t1
+        return merge_looks(found.probs, seen)
 
     def __call__(self, image: np.ndarray) -> Segmentation:
         found = self.proposals(image)
         t0 = time.perf_counter()
-        probs = found.probs
-        if self.objectness is not None and probs:
-            assert found.maps is not None  # made whenever there is an objectness model
-            feats = proposal_features(probs, found.work, found.maps)
-            probs = [
-                p for p, f in zip(probs, feats, strict=True) if f and self.objectness(f) >= self.objectness.threshold
-            ]
+        probs = self._on_objects(found)
         return self.finish(found, probs, {"objectness": time.perf_counter() - t0})
+
+    def _on_objects(self, found: Proposals) -> list[tuple[MaskClass, float, np.ndarray]]:
+        """The instances of ``found`` that the objectness test keeps (all, without one)."""
+        if self.objectness is None or not found.probs:
+            return list(found.probs)
+        assert found.maps is not None  # made whenever there is an objectness model
+        feats = proposal_features(found.probs, found.work, found.maps)
+        return [
+            p for p, f in zip(found.probs, feats, strict=True) if f and self.objectness(f) >= self.objectness.threshold
+        ]
 
     @staticmethod
     def finish(found: Proposals, probs: list, seconds: dict[str, float] | None = None) -> Segmentation:
@@ -276,8 +335,9 @@ class Segmenter:
         # looks for background in a whole photo, is left out (BOX_MIN_SCORE was chosen
         # on such crops without it, and a crop's parts come out smaller and less sure:
         # the sample mug's handle scores 0.38 in its box against 0.71 in the photo). The
-        # fine pass is left out for the same reason: the crop already frames the object
-        # at the network's size, and BOX_MIN_SCORE was chosen without it.
+        # fine pass and the looks at objects apart are left out for the same reason: the
+        # crop already frames the object at the network's size, and BOX_MIN_SCORE was
+        # chosen without them.
         found = self.proposals(np.ascontiguousarray(image[y0:y1, x0:x1]), fine=False)
         seg = self.finish(found, found.probs)
         pasted = []

@@ -106,3 +106,19 @@ def test_the_calibration_takes_the_best_setting_that_costs_the_default_set_nothi
     }
     assert choose(grid) == (0.5, 0.05)
     assert choose({None: grid[None], (0.3, 0.05): grid[(0.3, 0.05)]}) is None
+
+
+def test_the_calibrations_print_their_grid_with_the_chosen_row_marked(capsys) -> None:
+    from tests.helpers import bench_module
+
+    print_grid = bench_module("calibrate_fine").print_grid
+    cells = {"iou_mean": 0.6, "ap70_mean": 0.3, "false_parts_per_photo": 0.44}
+    grid = {
+        None: {"held_out_photographic": cells, "held_out_default": cells},
+        0.2: {"held_out_photographic": cells, "held_out_default": {**cells, "iou_mean": 0.87}},
+    }
+    print_grid("LOOKS", grid, 0.2, lambda v: "none" if v is None else f"{v}")
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("| LOOKS | photographic IoU") and lines[1] == "|" + "---:|" * 7
+    assert lines[2] == "| none | 0.600 | 0.300 | 0.44 | 0.600 | 0.300 | 0.44 |"
+    assert lines[3] == "| 0.2 (chosen) | 0.600 | 0.300 | 0.44 | 0.870 | 0.300 | 0.44 |"
