@@ -88,12 +88,18 @@ def print_grid(heading: str, grid: dict, best, label) -> None:
         print(f"| {label(v)}{mark} | {held_out_cells(s)}")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def arguments(doc: str) -> argparse.Namespace:
+    """A calibration's command line (``--data``, ``--photos``, ``--jobs``), described by
+    the first line of its ``doc``."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data" / "objectness")
     ap.add_argument("--photos", type=Path, default=ROOT / "data" / "photos")
     ap.add_argument("--jobs", type=int, default=1, help="settings scored at once (one core each)")
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def main() -> None:
+    args = arguments(__doc__)
     sets = {name: _scenes(args.data, name, spec, args.photos) for name, spec in HELD_OUT_SETS.items()}
     grid: dict[Setting, dict[str, dict]] = {}
     search([None, *((s, 0.05) for s in SCORES)], sets, args.jobs, grid)

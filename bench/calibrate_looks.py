@@ -1,4 +1,4 @@
-"""Choose stage 1's look at each object of its own (``segment.LOOKS``).
+"""Choose stage 1's look at each group of objects apart (``segment.LOOKS``).
 
     python bench/calibrate_looks.py [--data data/objectness] [--photos data/photos] [--jobs 2]
 
@@ -22,7 +22,6 @@ Writes ``bench/results/looks.json`` (the grid) and prints the table the README q
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -32,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_recognition import score_set
-from calibrate_fine import choose, print_grid, search
+from calibrate_fine import arguments, choose, print_grid, search
 from calibrate_objectness import _describe, _scenes
 
 from recognition.vision.segment import LOOKS
@@ -55,11 +54,7 @@ def _score(looks: float | None, sets: dict[str, list[Path]]) -> dict[str, dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data" / "objectness")
-    ap.add_argument("--photos", type=Path, default=ROOT / "data" / "photos")
-    ap.add_argument("--jobs", type=int, default=1, help="settings scored at once (one core each)")
-    args = ap.parse_args()
+    args = arguments(__doc__)
     sets = {name: _scenes(args.data, f"{name}_640", spec, args.photos) for name, spec in SETS.items()}
     grid: dict[float | None, dict[str, dict]] = {}
     search(list(SCORES), sets, args.jobs, grid, _score)
