@@ -182,16 +182,15 @@ def main() -> None:
         tmp = Path(tmp)
         sets = args.data or tmp
         # The sets' folders and commands as before at the default size.
-        size, at = (256, "") if args.size == 256 else (args.size, f"_{args.size}")
-        flag = f" --size {size}" if at else ""
+        at, flag = ("", "") if args.size == 256 else (f"_{args.size}", f" --size {args.size}")
         if args.count:
-            cfg = SynthConfig(args.count, args.seed, size=size, style="photographic", photos=str(args.photos))
+            cfg = SynthConfig(args.count, args.seed, size=args.size, style="photographic", photos=str(args.photos))
             out["photographic"] = {
                 "set": f"autosweep synth {args.count} --seed {args.seed}{flag} --style photographic",
                 **score_set(_scenes(cfg, sets / f"photo_{args.count}_{args.seed}{at}"), seg),
             }
         if args.default_count:
-            cfg = SynthConfig(args.default_count, 3000, size=size)
+            cfg = SynthConfig(args.default_count, 3000, size=args.size)
             out["default"] = {
                 "set": f"autosweep synth {args.default_count} --seed 3000{flag}",
                 **score_set(_scenes(cfg, sets / f"default_{args.default_count}_3000{at}"), seg),

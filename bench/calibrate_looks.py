@@ -60,7 +60,7 @@ def main() -> None:
     search(list(SCORES), sets, args.jobs, grid, _score)
     best = choose(grid)
     out = {
-        "sets": {name: _describe(spec) + f" --size {spec['size']}" for name, spec in SETS.items()},
+        "sets": {name: _describe(spec) for name, spec in SETS.items()},
         "shipped_before": LOOKS,
         "chosen": best,
         "grid": [{"looks": v, **sets} for v, sets in grid.items()],

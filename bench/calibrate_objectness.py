@@ -63,6 +63,7 @@ THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 
 def _describe(spec: dict) -> str:
     extra = (" --style photographic" if spec.get("style") else "") + (" --busy" if spec.get("busy") else "")
+    extra += f" --size {spec['size']}" if spec.get("size") else ""
     return f"autosweep synth {spec['count']} --seed {spec['seed']}{extra}"
 
 

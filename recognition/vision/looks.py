@@ -11,10 +11,11 @@ So, when the joint box is too large, each group of instances that the objectness
 keeps and that score at least ``segment.LOOKS`` gets a look of its own: instances whose
 boxes, grown by ``ZOOM_MARGIN``, touch are one group; a group's square crop is scaled to
 the network's input, as the second look's is; the look's instances replace those they
-are (``scales.same_object``) and join the rest. A look is for its group's objects: an
-instance of it that reaches the crop's edge where the photo goes on is a piece of
-something beyond the crop (a wall, the table's edge), and one mostly outside the group's
-grown box is the background around it; both are left out. At most :data:`MAX_LOOKS`
+are and join the rest (``scales.across_scales``, the look trusted at every size). A look
+is for its group's objects: an instance of it that reaches the crop's edge where the
+photo goes on is a piece of something beyond the crop (a wall, the table's edge), and
+one mostly outside the group's grown box is the background around it; both are left
+out. At most :data:`MAX_LOOKS`
 groups are looked at, the most confident first. A look never enlarges the photo: its
 crop holds at least the network's input in photo pixels, so what it adds is detail the
 coarse pass scaled away, never a blurred enlargement (allowed to enlarge, on 256-px
@@ -32,9 +33,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from recognition.vision.scales import Candidate, same_object
+from recognition.vision.scales import Candidate
 
-__all__ = ["EDGE_PX", "MAX_LOOKS", "Look", "look_boxes", "merge_looks", "of_look"]
+__all__ = ["EDGE_PX", "MAX_LOOKS", "Look", "look_boxes", "of_look"]
 
 #: At most this many looks per photo (each is a pass of stage 1 and the refinement of
 #: what it finds).
@@ -95,10 +96,7 @@ def look_boxes(
                 break
     out = []
     for _, box in sorted(groups, key=lambda g: -g[0]):
-        side = max(box[2] - box[0], box[3] - box[1]) * (1 + 2 * margin)
-        if side >= below * max(h, w):
-            continue
-        side = max(side, min_share * max(h, w), min_side)
+        side = max(max(box[2] - box[0], box[3] - box[1]) * (1 + 2 * margin), min_share * max(h, w), min_side)
         if side >= below * max(h, w):
             continue
         cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
@@ -137,16 +135,3 @@ def of_look(prob: np.ndarray, look: Look) -> bool:
     bx0, by0, bx1, by1 = look.box
     inside = (xs >= bx0) & (xs < bx1) & (ys >= by0) & (ys < by1)
     return bool(inside.mean() >= IN_GROUP)
-
-
-def merge_looks(found: Sequence[Candidate], looks: Sequence[Candidate]) -> list[Candidate]:
-    """The instances of ``found`` and of the looks, one per object: the looks' (most
-    confident first, none that is another's object), then those of ``found`` that are
-    none of theirs."""
-    kept: list[tuple[Candidate, np.ndarray]] = []
-    for c in sorted(looks, key=lambda c: -c[1]):
-        m = c[2] >= 0.5
-        if m.any() and not any(same_object(c[0], m, k[0], km) for k, km in kept):
-            kept.append((c, m))
-    rest = [f for f in found if not any(same_object(f[0], f[2] >= 0.5, k[0], km) for k, km in kept)]
-    return rest + [k for k, _ in kept]

@@ -11,8 +11,9 @@ overlaps most (a body mask includes its visible profile).
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -20,7 +21,7 @@ import numpy as np
 
 from autosweep_cad.errors import NothingFoundError
 from recognition.masks import SPECK_FRACTION, Box, Instance, MaskClass, MaskSet, largest_piece
-from recognition.vision.looks import look_boxes, merge_looks, of_look
+from recognition.vision.looks import look_boxes, of_look
 from recognition.vision.objectness import Objectness, proposal_features, shipped_objectness
 from recognition.vision.scales import FINE_BELOW, FINE_MIN_SCORE, FINE_SIDE, across_scales
 
@@ -208,8 +209,8 @@ class Segmenter:
         self, image: np.ndarray, crop_w: tuple[float, float, float], ws: float, work_shape: tuple[int, int]
     ) -> list[tuple[MaskClass, float, np.ndarray]]:
         """Stage 1 on the square crop ``crop_w`` ``(x0, y0, side)`` (working pixels; the
-        working image is the photo scaled by ``ws``), enlarged to the network's input:
-        its instances on the working image."""
+        working image is the photo scaled by ``ws``), scaled to the network's input: its
+        instances on the working image."""
         import cv2
 
         from recognition.vision.instances import heads_to_instances
@@ -231,14 +232,14 @@ class Segmenter:
         t0 = time.perf_counter()
         h, w = image.shape[:2]
         work, ws = _resize_to(image, min(MAX_MASK_SIDE, max(h, w)))
-        found, joint = self._stage1(image, ws, work.shape[:2], fine)
+        stage1, joint = self._stage1(image, ws, work.shape[:2], fine)
         t1 = time.perf_counter()
         maps = image_maps(work) if self.refiner is not None or self.objectness is not None else None
-        probs = self._refined(found, maps)
-        seconds = {"segment": t1 - t0, "refine": time.perf_counter() - t1}
+        probs = self._refined(stage1, maps)
+        found = Proposals(probs, work, maps, (h, w), {"segment": t1 - t0, "refine": time.perf_counter() - t1})
         if fine and not joint and self.looks is not None:
-            probs = self._looked(image, Proposals(probs, work, maps, (h, w), seconds), ws)
-        return Proposals(probs, work, maps, (h, w), seconds)
+            found = replace(found, probs=self._looked(image, found, ws))
+        return found
 
     def _stage1(
         self, image: np.ndarray, ws: float, work_shape: tuple[int, int], fine: bool
@@ -289,7 +290,8 @@ class Segmenter:
         seen = self._refined(seen, found.maps)
         found.seconds["segment"] += t1 - t0
         found.seconds["refine"] += time.perf_counter() - t1
-        return merge_looks(found.probs, seen)
+        # A look's instances replace those they are, whatever their size.
+        return across_scales(found.probs, seen, math.inf)
 
     def __call__(self, image: np.ndarray) -> Segmentation:
         found = self.proposals(image)

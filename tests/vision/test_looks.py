@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from recognition.masks import MaskClass
-from recognition.vision.looks import MAX_LOOKS, Look, look_boxes, merge_looks, of_look
+from recognition.vision.looks import MAX_LOOKS, Look, look_boxes, of_look
+from recognition.vision.scales import across_scales
 
 BODY, PROFILE = MaskClass.CYLINDER_BODY, MaskClass.CYLINDER_PROFILE
 MARGIN, BELOW, SHARE = 0.15, 0.85, 0.25
@@ -62,9 +64,9 @@ def test_a_looks_instances_replace_theirs_and_keep_the_rest() -> None:
     look_tin = (BODY, 0.6, _square(19, 39, 32))
     look_twice = (BODY, 0.5, _square(20, 40, 31))  # the same tin from a second look
     look_lid = (PROFILE, 0.8, _square(22, 30, 26))  # the other layer: an object of its own
-    out = merge_looks([coarse_tin, elsewhere], [look_twice, look_tin, look_lid])
+    out = across_scales([coarse_tin, elsewhere], [look_twice, look_tin, look_lid], math.inf)
     assert [(c[0], c[1]) for c in out] == [(BODY, 0.7), (PROFILE, 0.8), (BODY, 0.6)]
-    assert merge_looks([coarse_tin], []) == [coarse_tin]
+    assert across_scales([coarse_tin], [], math.inf) == [coarse_tin]
 
 
 def _nine_mugs(shrink: int) -> np.ndarray:
