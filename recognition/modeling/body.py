@@ -27,6 +27,7 @@ from recognition.modeling.profile_fit import (
     circle_candidates,
     fit_ellipse,
     fit_quad,
+    rectangle_along,
     rectangle_from_quad,
 )
 from recognition.modeling.sweep import FRAMES, SweptAxis, section_points, sweep_axis
@@ -92,12 +93,29 @@ def _end_face(
     quad = fit_quad(profile.mask, profile.source)
     box_len, box_taper = None, 1.0
     if p_curved is not None and p_curved > CURVED_UNSURE[1]:
-        # A bent bar's outline is no box; only the end face's quadrilateral tells.
-        rect = rectangle_from_quad(quad, k)
+        # A bent bar's outline is no box; its end face and the way its body leaves it tell.
+        rect = bar_end_face(quad, profile.mask, union, k)
     else:
         rect, box_len, box_taper = fit_box(quad, profile.mask, union, k)
     # Section half-sizes along (ref = rect.v, tangent x ref = rect.u): height, then width.
     return rect, -rect.normal, rect.centre, 1.0, (rect.height / 2, rect.width / 2), box_len, box_taper
+
+
+#: Where a bent bar leaves its end face, its axis is read from the face's centre to the
+#: skeleton's point this many times the face's size (the root of its area) away: nearer,
+#: the skeleton still runs inside the face's corner; farther, it has bent.
+LEAVING_REACH = 1.5
+
+
+def bar_end_face(quad: np.ndarray, face: np.ndarray, union: np.ndarray, k: Intrinsics) -> Rect3D:
+    """A bent bar's end face: square in 3D with its normal seen along the body where it
+    leaves the face (:func:`rectangle_along`); where the body gives no direction, or no
+    normal explains it, the quadrilateral's vanishing points alone."""
+    start2 = quad.mean(axis=0)
+    path2 = _skeleton_from_profile(union, face, start2)
+    reach = np.linalg.norm(path2 - start2, axis=1) >= LEAVING_REACH * math.sqrt(float(face.sum()))
+    rect = rectangle_along(quad, k, path2[int(np.argmax(reach))] - start2) if reach.any() else None
+    return rect if rect is not None else rectangle_from_quad(quad, k)
 
 
 def fit_body(
@@ -158,8 +176,7 @@ def fit_body(
     # The skeleton bends, and leaves the profile along the profile's normal. A profile
     # whose normal points at the camera (a sliver of an end face, fitted facing it)
     # cannot start a body that runs across the image; the body is modeled without it.
-    radius_px = size0 * max(half or (1.0,)) * k.f / start[2]
-    if np.linalg.norm(u2[1] - u2[0]) < AXIS_MIN_SHARE * radius_px:
+    if _faces_camera(start, a, size0 * max(half or (1.0,)), k):
         if not sure:
             return line(edges)
         raise BadInputError(profile.source, "the profile's normal points at the camera, not along its body")
@@ -180,6 +197,15 @@ def fit_body(
     if silhouette_iou([curved_fit], k, union) > silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit if edges is None else line(edges)
+
+
+def _faces_camera(start: np.ndarray, a: np.ndarray, radius: float, k: Intrinsics) -> bool:
+    """Whether the profile's axis ``a`` is seen too short to leave it along: its image
+    over the profile's radius (a rectangle's half-size) under :data:`AXIS_MIN_SHARE` of
+    that radius's image. (The two once had different units for a rectangle, whose
+    ``size0`` is 1 and half-sizes absolute, and nearly every bent bar's face was refused.)"""
+    tip2 = k.project(np.array([start, start + a * radius]))
+    return bool(np.linalg.norm(tip2[1] - tip2[0]) < AXIS_MIN_SHARE * radius * k.f / start[2])
 
 
 def _kind(cyl: bool) -> PartKind:

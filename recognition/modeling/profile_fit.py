@@ -44,6 +44,7 @@ __all__ = [
     "focal_from_quad",
     "mask_outline",
     "rect_corners",
+    "rectangle_along",
     "rectangle_from_quad",
 ]
 
@@ -271,6 +272,69 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
     if n @ centre > 0:  # face the camera: swap so u x v points at it
         u, v, width, height = v, u, height, width
     return Rect3D(centre, u, v, float(width), float(height))
+
+
+#: The normals tried by :func:`rectangle_along`: tilts from facing the camera (degrees,
+#: a grazing face excluded) by azimuths about the centre ray.
+ALONG_TILTS_DEG = np.arange(0.0, 88.0, 1.0)
+ALONG_AZIMUTHS_DEG = np.arange(0.0, 360.0, 2.0)
+
+
+def rectangle_along(
+    quad: np.ndarray, k: Intrinsics, into2: np.ndarray, depth: float = REFERENCE_DEPTH
+) -> Rect3D | None:
+    """The 3D rectangle (centre at ``depth``) whose image is the quadrilateral's
+    parallelogram, with its normal seen along the image direction ``into2`` in which its
+    body leaves it; None where no normal explains them.
+
+    A small end face is seen nearly as a parallelogram, an affine image of a rectangle,
+    whose vanishing points (:func:`rectangle_from_quad`) are too far off to place: on
+    generated bent bars its normal came out 48 degrees off the truth in the median. An
+    affine view of a rectangle leaves its normal one degree of freedom (the sides must
+    only be square in 3D), and where the body leaves the face its axis, the normal, is
+    seen too. So each normal facing the camera is scored by how far the sides lifted
+    onto its plane are from square plus how far its image turns from ``into2``, and the
+    best one taken (17 degrees off in the median there). A face whose sides run along
+    and across the axis it is tilted about is seen as a rectangle at any tilt, and
+    neither cue tells that tilt; only the vanishing points would, too noisy to help."""
+    c2 = quad.mean(axis=0)
+    r = k.ray(c2[None])[0]
+    r /= np.linalg.norm(r)
+    centre = r * depth / r[2]
+    x, y, z = centre
+    jac = (k.f / z) * np.array([[1.0, 0.0, -x / z], [0.0, 1.0, -y / z]])  # image motion of a 3D step
+    e1 = np.cross(r, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(r, e1)
+    basis = np.column_stack([e1, e2])
+    across = np.linalg.inv(jac @ basis)  # an image step -> the 3D step square to the ray
+    p0 = basis @ across @ (0.5 * ((quad[1] - quad[0]) + (quad[2] - quad[3])))
+    q0 = basis @ across @ (0.5 * ((quad[2] - quad[1]) + (quad[3] - quad[0])))
+    th, ph = np.meshgrid(np.radians(ALONG_TILTS_DEG), np.radians(ALONG_AZIMUTHS_DEG), indexing="ij")
+    th, ph = th.ravel()[:, None], ph.ravel()[:, None]
+    n = -np.cos(th) * r + np.sin(th) * (np.cos(ph) * e1 + np.sin(ph) * e2)  # facing the camera
+    rn = n @ r
+    side_p = p0 + (-(n @ p0) / rn)[:, None] * r  # the sides lifted along their rays onto each plane
+    side_q = q0 + (-(n @ q0) / rn)[:, None] * r
+    lp, lq = np.linalg.norm(side_p, axis=1), np.linalg.norm(side_q, axis=1)
+    square = np.sum(side_p * side_q, axis=1) / np.maximum(lp * lq, 1e-300)
+    seen = -n @ jac.T  # the image of the axis into the body
+    cos_turn = seen @ into2 / np.maximum(np.linalg.norm(seen, axis=1) * np.linalg.norm(into2), 1e-300)
+    cost = square**2 + np.where(cos_turn > 0, 1.0 - cos_turn**2, 2.0 - cos_turn**2)
+    if not np.isfinite(cost).any():
+        return None
+    i = int(np.nanargmin(cost))
+    u, v = side_p[i] / lp[i], side_q[i] / lq[i]
+    bis, dif = u + v, u - v  # square them symmetrically
+    if not min(np.linalg.norm(bis), np.linalg.norm(dif)) > 1e-9:
+        return None  # the quadrilateral's sides run together: no rectangle
+    bis /= np.linalg.norm(bis)
+    dif /= np.linalg.norm(dif)
+    u, v = (bis + dif) / math.sqrt(2), (bis - dif) / math.sqrt(2)
+    width, height = float(lp[i]), float(lq[i])
+    if np.cross(u, v) @ centre > 0:  # face the camera: swap so u x v points at it
+        u, v, width, height = v, u, height, width
+    return Rect3D(centre, u, v, width, height)
 
 
 # ----------------------------------------------------------------------------- rotations, corners

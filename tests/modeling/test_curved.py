@@ -1,4 +1,5 @@
-"""Curved tubes: the plane of a curved axis read from the tube's widths."""
+"""Curved tubes: the plane of a curved axis read from the tube's widths; a bent bar's end
+face placed by the body it starts."""
 
 from __future__ import annotations
 
@@ -113,3 +114,56 @@ def test_a_bent_pipe_seen_from_the_side_lies_in_its_true_plane(tmp_path: Path, s
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(graph, pts, np.random.default_rng(0)) <= 0.015
+
+
+@pytest.mark.parametrize(("tilt", "turn"), [(30.0, 20.0), (50.0, 110.0), (65.0, 250.0)])
+def test_a_small_end_face_is_placed_by_the_body_leaving_it(tilt, turn):
+    # An end face 7-15 px across, its corners found to 0.3 px: its vanishing points put
+    # its normal 23-53 degrees off in the median of 20 draws; square sides plus the image
+    # direction in which the body leaves the face, under 4 degrees. (Its sides are turned
+    # 30 degrees from the axis it tilts about: along that axis, it would be seen as a
+    # rectangle at any tilt, and neither cue tells the tilt.)
+    from recognition.modeling.profile_fit import rectangle_along, rectangle_from_quad
+
+    n, about, across = _plane(tilt, turn)  # n faces the camera; about, across lie in the face
+    u = math.cos(math.radians(30.0)) * about + math.sin(math.radians(30.0)) * across
+    v = np.cross(n, u)
+    c = np.array([20.0, -15.0, 400.0])
+    corners = c + np.array([-9 * u - 6 * v, 9 * u - 6 * v, 9 * u + 6 * v, -9 * u + 6 * v])
+    leaving = K.project(np.array([c, c - 30.0 * n]))
+    rng = np.random.default_rng(0)
+    along, vanishing = [], []
+    for _ in range(20):
+        quad = K.project(corners) + rng.normal(0.0, 0.3, (4, 2))
+        rect = rectangle_along(quad, K, leaving[1] - leaving[0])
+        assert rect is not None and abs(float(rect.u @ rect.v)) < 1e-9
+        along.append(_angle(rect.normal, n))
+        vanishing.append(_angle(rectangle_from_quad(quad, K).normal, n))
+    assert np.median(along) <= 6.0
+    assert np.median(vanishing) >= 20.0
+
+
+@pytest.mark.parametrize(("seed", "most"), [(11, 0.02), (7, 0.03)])
+def test_a_bent_bar_swept_from_its_end_face(tmp_path: Path, seed, most):
+    # A bent bar whose end face is seen. Its face was refused as facing the camera (a unit
+    # slip compared the normal's image over 1 mm with its half-size's), and the face's
+    # vanishing points turned it far off: 15.0% and 6.2% 3D error here, from the side
+    # view. Placed by the body leaving it, 1.6% and 2.2%. (Of the first ten such scenes,
+    # seeds 0-36, three are now within 3% and none were; the rest mostly take the wrong
+    # one of the face's two sides as the bend's plane, which the widths do not tell.)
+    from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
+    from autosweep_cad.pipeline.run import trajectory_classifier
+
+    write_scene(SynthConfig(count=1, seed=seed, size=256, families=("bent_bar",), clutter=False), 0, tmp_path)
+    d = tmp_path / "scene_000000"
+    truth = load_graph(d / "parts.json")
+    assert truth.camera is not None
+    masks = read_masks(d / "masks")
+    assert sorted(i.cls.value for i in masks.instances) == ["cuboid_body", "cuboid_profile"]
+    res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier())
+    assert not res.warnings  # swept from its face, not from the side
+    (part,) = res.graph.parts
+    assert part.kind is PartKind.CUBOID and part.trajectory.curve.value == "spline"
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= most
