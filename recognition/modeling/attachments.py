@@ -419,7 +419,7 @@ def fit_leg(
     # carried on, from the centre of the face it leaves; only a part off that line (a
     # table's leg) is placed by where it meets the parent's outline.
     line = (e2[1] - e2[0]) / max(np.linalg.norm(e2[1] - e2[0]), 1e-12)
-    off = [abs(float(np.cross(line, p - e2[0]))) for p in (p_top, p_bot)]
+    off = [abs(float(line[0] * (p - e2[0])[1] - line[1] * (p - e2[0])[0])) for p in (p_top, p_bot)]  # 2D cross
     width = body.mask.sum() / max(float(np.linalg.norm(p_bot - p_top)), 1.0)
     if max(off) <= max(COAXIAL_PX, COAXIAL_SHARE * width):
         for rising, (face, down) in enumerate(((pc[-1], a), (pc[0], -a))):

@@ -19,7 +19,7 @@ from recognition.modeling import axis as axis_mod
 from recognition.modeling.box_fit import fit_box
 from recognition.modeling.fitted import Fitted, silhouette_iou
 from recognition.modeling.options import ModelingOptions
-from recognition.modeling.planes import image_step, lift_in_best_plane, plane_candidates
+from recognition.modeling.planes import ends_hidden, image_step, lift_in_best_plane, plane_candidates
 from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Circle3D,
@@ -184,9 +184,8 @@ def fit_body(
     # keep the curved reading only if it explains the mask better.
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 60), 3.0)
     path2 = extend_to_boundary(path2, union)
-    planes = plane_candidates(a, ref) if isinstance(prof, Circle3D) else [prof.v, prof.u]
     swept, ref = lift_in_best_plane(
-        path2, start, planes if options.plane_search else planes[:1], union, k, size0, half, recentre=options.recentre
+        path2, start, _curved_planes(prof, a, ref, path2, k, options), union, k, size0, half, recentre=options.recentre
     )
     curved_fit = Fitted(body, _kind(cyl), swept, ref, False, prof)
     if sure:
@@ -197,6 +196,21 @@ def fit_body(
     if silhouette_iou([curved_fit], k, union) > silhouette_iou([straight_fit], k, union):
         return curved_fit
     return straight_fit if edges is None else line(edges)
+
+
+def _curved_planes(
+    prof: Circle3D | Rect3D, a: np.ndarray, ref: np.ndarray, path2: np.ndarray, k: Intrinsics, options: ModelingOptions
+) -> list[np.ndarray]:
+    """The normals of the planes a curved body's axis is tried in: a round tube's turn
+    about its profile's axis ``a``; a bar bends about one of its face's sides, and its
+    far end showed no face (:func:`ends_hidden`). Plane search off: the first only."""
+    if isinstance(prof, Circle3D):
+        planes = plane_candidates(a, ref)
+    else:
+        planes = [prof.v, prof.u]
+        if options.plane_search:
+            planes = ends_hidden(path2, prof.centre, planes, k, first=False) or planes
+    return planes if options.plane_search else planes[:1]
 
 
 def _faces_camera(start: np.ndarray, a: np.ndarray, radius: float, k: Intrinsics) -> bool:

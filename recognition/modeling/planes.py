@@ -37,6 +37,30 @@ def plane_candidates(a: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
     return [math.cos(t) * ref + math.sin(t) * side for t in np.radians(PLANE_TURNS_DEG)]
 
 
+#: An end face counts as turned to the camera when its outward normal is more than this
+#: many degrees off square to the view ray there.
+END_SEEN_DEG = 15.0
+
+
+def ends_hidden(
+    path2: np.ndarray, start: np.ndarray, normals: list[np.ndarray], k: Intrinsics, *, first: bool = True
+) -> list[np.ndarray]:
+    """The planes, of ``normals`` through ``start``, in whose lift the tube's last end
+    (and with ``first`` its first end too) does not turn its face towards the camera: a
+    face no mask showed. A rectangular section's widths hardly tell a bar's plane, and
+    this rules out some of those its widths cannot."""
+    kept = []
+    limit = math.sin(math.radians(END_SEEN_DEG))
+    for n in normals:
+        pts3 = lift(path2, start, n, k)
+        if pts3 is None:
+            continue
+        ends = [(pts3[-1], pts3[-4])] + ([(pts3[0], pts3[3])] if first else [])
+        if all(float((e - inner) @ -e) <= limit * np.linalg.norm(e - inner) * np.linalg.norm(e) for e, inner in ends):
+            kept.append(n)
+    return kept
+
+
 def onto_plane(path2: np.ndarray, point: np.ndarray, normal: np.ndarray, k: Intrinsics) -> np.ndarray:
     """Where the rays through the image points ``path2`` meet the plane through ``point``
     with ``normal`` (camera frame, unchecked)."""

@@ -167,3 +167,51 @@ def test_a_bent_bar_swept_from_its_end_face(tmp_path: Path, seed, most):
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= most
+
+
+@pytest.mark.parametrize(("seed", "index", "most"), [(404, 81, 0.02), (202, 12, 0.025)])
+def test_a_bent_bar_seen_from_the_side_shows_no_end_face(tmp_path: Path, seed, index, most):
+    # No end face of the bar was seen, so no plane that turns one to the camera is its
+    # bend plane. Of the planes about the facing lift's chord the steadiest sizes chose
+    # one 78 and 54 degrees off here (3D errors 5.1% and 5.3%); without those, 5 and 7
+    # degrees (1.6% and 2.1%). (On the four sets of bench/bench_bent_bars.py it changed
+    # 26 side-view bars: 18 better, 8 worse.)
+    from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
+    from autosweep_cad.pipeline.run import trajectory_classifier
+
+    write_scene(SynthConfig(count=120, seed=seed, size=256, families=("bent_bar",)), index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
+    truth = load_graph(d / "parts.json")
+    assert truth.camera is not None
+    masks = read_masks(d / "masks")
+    assert not masks.profiles
+    graph = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier()).graph
+    (part,) = graph.parts
+    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(graph, part)) <= 10.0
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    assert chamfer_error(graph, pts, np.random.default_rng(0)) <= most
+
+
+@pytest.mark.parametrize(("seed", "count", "index"), [(303, 40, 29), (404, 120, 30)])
+def test_a_bent_bar_from_its_face_bends_where_its_far_end_hides(tmp_path: Path, seed, count, index):
+    # A bar swept from its end face bends about one of the face's two sides. The steadiest
+    # sizes chose the other one here (90 degrees off, 3D errors 16.8% and 12.5%); that
+    # side's lift turned the far end's face, which no mask showed, to the camera. Without
+    # it: 3.5 and 0.4 degrees, 1.7% and 1.4%. (On bench/bench_bent_bars.py's four sets it
+    # changed four bars, all for the better.)
+    from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
+    from autosweep_cad.pipeline.run import trajectory_classifier
+
+    write_scene(SynthConfig(count=count, seed=seed, size=256, families=("bent_bar",)), index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
+    truth = load_graph(d / "parts.json")
+    assert truth.camera is not None
+    masks = read_masks(d / "masks")
+    res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier())
+    assert masks.profiles and not any("profile-less" in w for w in res.warnings)  # swept from its face
+    (part,) = res.graph.parts
+    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(res.graph, part)) <= 10.0
+    gt = np.load(d / "gt.npz")
+    pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
+    assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= 0.02
