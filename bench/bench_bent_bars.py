@@ -37,7 +37,7 @@ from autosweep_cad.graph.camera import Intrinsics
 from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
 from autosweep_cad.pipeline.run import trajectory_classifier
 from recognition.masks import MaskSet, read_masks
-from recognition.modeling import body, model_from_masks, side_view
+from recognition.modeling import ModelingOptions, body, model_from_masks
 from recognition.modeling.profile_fit import fit_quad, rectangle_from_quad
 from recognition.synth.engine import SynthConfig, generate
 
@@ -94,12 +94,8 @@ def score_scene(d: Path, classifier, true_plane: bool = False) -> dict:
         row.update(face_normals(masks, truth))
     if true_plane and not row["from_face"]:
         n = _plane_normal(truth)
-        tried = side_view.plane_candidates
-        side_view.plane_candidates = lambda a, ref: [n if n @ ref >= 0 else -n]  # type: ignore[assignment]
-        try:
-            res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=classifier)
-        finally:
-            side_view.plane_candidates = tried
+        options = ModelingOptions(bend_plane=(float(n[0]), float(n[1]), float(n[2])))
+        res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=classifier, options=options)
         row["err3d_true_plane"] = chamfer_error(res.graph, pts, np.random.default_rng(0))
     return row
 

@@ -43,6 +43,10 @@ class ModelingOptions:
     body's own mask's run.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
+    ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
+    plane a curved body seen from the side is lifted onto, instead of the planes
+    searched (``bench/bench_bent_bars.py --true-plane`` gives the true one, to tell what
+    the choice of plane costs).
     """
 
     contact_placement: bool = True
@@ -54,3 +58,4 @@ class ModelingOptions:
     plane_search: bool = True
     occlusion: bool = True
     review: Callable[[Part], Part] | None = None
+    bend_plane: tuple[float, float, float] | None = None

@@ -79,7 +79,10 @@ def fit_side_view(
     else:
         # The plane may turn about the chord, as a profile's plane turns about its axis.
         normals = plane_candidates(chord / np.linalg.norm(chord), plane_n)
-        if square and options.plane_search:
+        if options.bend_plane is not None:
+            given = np.asarray(options.bend_plane, dtype=float)
+            normals = [given if given @ plane_n >= 0 else -given]
+        elif square and options.plane_search:
             # No end face was seen: no plane that turns one to the camera is the bar's.
             normals = ends_hidden(path2, pts3[0], normals, k) or normals
         swept, plane_n = lift_in_best_plane(
