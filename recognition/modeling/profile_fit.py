@@ -255,12 +255,7 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
         if (probe[1] - probe[0]) @ e < 0:
             d = -d
         dirs.append(d)
-    u, v = dirs
-    # Orthogonalize symmetrically (the vanishing points are noisy).
-    bis, dif = u + v, u - v
-    bis /= np.linalg.norm(bis)
-    dif /= np.linalg.norm(dif)
-    u, v = (bis + dif) / math.sqrt(2), (bis - dif) / math.sqrt(2)
+    u, v = _square_up(*dirs)  # the vanishing points are noisy
     n = np.cross(u, v)
     rays = k.ray(quad)
     centre_ray = k.ray(quad.mean(axis=0)[None])[0]
@@ -269,9 +264,23 @@ def rectangle_from_quad(quad: np.ndarray, k: Intrinsics, depth: float = REFERENC
     centre = hits.mean(axis=0)
     width = 0.5 * (np.linalg.norm(hits[1] - hits[0]) + np.linalg.norm(hits[2] - hits[3]))
     height = 0.5 * (np.linalg.norm(hits[2] - hits[1]) + np.linalg.norm(hits[3] - hits[0]))
-    if n @ centre > 0:  # face the camera: swap so u x v points at it
+    return _facing(centre, u, v, float(width), float(height))
+
+
+def _square_up(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit directions of a rectangle's sides, estimated with noise, made square by
+    turning each by the same angle about their bisector."""
+    bis, dif = u + v, u - v
+    bis /= np.linalg.norm(bis)
+    dif /= np.linalg.norm(dif)
+    return (bis + dif) / math.sqrt(2), (bis - dif) / math.sqrt(2)
+
+
+def _facing(centre: np.ndarray, u: np.ndarray, v: np.ndarray, width: float, height: float) -> Rect3D:
+    """The rectangle with its sides swapped where needed so that u x v faces the camera."""
+    if np.cross(u, v) @ centre > 0:
         u, v, width, height = v, u, height, width
-    return Rect3D(centre, u, v, float(width), float(height))
+    return Rect3D(centre, u, v, width, height)
 
 
 #: The normals tried by :func:`rectangle_along`: tilts from facing the camera (degrees,
@@ -289,12 +298,13 @@ def rectangle_along(
 
     A small end face is seen nearly as a parallelogram, an affine image of a rectangle,
     whose vanishing points (:func:`rectangle_from_quad`) are too far off to place: on
-    generated bent bars its normal came out 48 degrees off the truth in the median. An
+    the generated bent bars of ``bench/bench_bent_bars.py`` its normal came out 36-52
+    degrees off the truth in the median per set. An
     affine view of a rectangle leaves its normal one degree of freedom (the sides must
     only be square in 3D), and where the body leaves the face its axis, the normal, is
     seen too. So each normal facing the camera is scored by how far the sides lifted
     onto its plane are from square plus how far its image turns from ``into2``, and the
-    best one taken (17 degrees off in the median there). A face whose sides run along
+    best one taken (16-32 degrees off there). A face whose sides run along
     and across the axis it is tilted about is seen as a rectangle at any tilt, and
     neither cue tells that tilt; only the vanishing points would, too noisy to help."""
     c2 = quad.mean(axis=0)
@@ -325,16 +335,9 @@ def rectangle_along(
         return None
     i = int(np.nanargmin(cost))
     u, v = side_p[i] / lp[i], side_q[i] / lq[i]
-    bis, dif = u + v, u - v  # square them symmetrically
-    if not min(np.linalg.norm(bis), np.linalg.norm(dif)) > 1e-9:
+    if not min(np.linalg.norm(u + v), np.linalg.norm(u - v)) > 1e-9:
         return None  # the quadrilateral's sides run together: no rectangle
-    bis /= np.linalg.norm(bis)
-    dif /= np.linalg.norm(dif)
-    u, v = (bis + dif) / math.sqrt(2), (bis - dif) / math.sqrt(2)
-    width, height = float(lp[i]), float(lq[i])
-    if np.cross(u, v) @ centre > 0:  # face the camera: swap so u x v points at it
-        u, v, width, height = v, u, height, width
-    return Rect3D(centre, u, v, width, height)
+    return _facing(centre, *_square_up(u, v), float(lp[i]), float(lq[i]))
 
 
 # ----------------------------------------------------------------------------- rotations, corners
