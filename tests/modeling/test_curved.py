@@ -146,11 +146,11 @@ def test_a_small_end_face_is_placed_by_the_body_leaving_it(tilt, turn):
 @pytest.mark.parametrize(("seed", "most"), [(11, 0.02), (7, 0.03)])
 def test_a_bent_bar_swept_from_its_end_face(tmp_path: Path, seed, most):
     # A bent bar whose end face is seen. Its face was refused as facing the camera (a unit
-    # slip compared the normal's image over 1 mm with its half-size's), and the face's
+    # slip compared the normal's image over one unit with its half-size's), and the face's
     # vanishing points turned it far off: 15.0% and 6.2% 3D error here, from the side
-    # view. Placed by the body leaving it, 1.6% and 2.2%. (Of the first ten such scenes,
-    # seeds 0-36, three are now within 3% and none were; the rest mostly take the wrong
-    # one of the face's two sides as the bend's plane, which the widths do not tell.)
+    # view. Placed by the body leaving it, 1.6% and 2.2%. (bench/bench_bent_bars.py gives
+    # the spread over many such bars; where they fail, they mostly bend about the wrong
+    # one of the face's two sides, which the widths do not tell.)
     from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
     from autosweep_cad.pipeline.run import trajectory_classifier
 
