@@ -1,22 +1,25 @@
 """Benchmark: bent bars (curved boxes), which the modeling benchmark counts among its
-cuboids (3 of its 90 scenes), on sets of their own, focal length given, true masks.
+cuboids (3 of its 90 scenes), on sets of their own, focal length given, true masks; and
+with ``--families`` any other curved family (horns, bent pipes, spouts).
 
-    python bench/bench_bent_bars.py [--sets 101:20,202:40,303:40,404:120] [--out bench/results/bent_bars.json] [--true-plane]
+    python bench/bench_bent_bars.py [--sets 101:20,202:40,303:40,404:120] [--families bent_bar]
+        [--out bench/results/bent_bars.json] [--true-plane]
 
-Each set is ``autosweep synth COUNT --seed SEED --families bent_bar`` (clutter included,
+Each set is ``autosweep synth COUNT --seed SEED --families FAMILY`` (clutter included,
 in a temporary folder). Per scene: the 3D error of the evaluation kit
 (:func:`autosweep_cad.pipeline.evaluate.chamfer_error`), how far the model's bend plane
-is from the true one (degrees), and whether the bar was swept from its seen end face or
+is from the true one (degrees), and whether the body was swept from its seen end face or
 from the side (no face seen, or the face refused). The table splits the two: one view
-does not tell a bar's bend plane from its silhouette alone, and the plane error is what
-the 3D error follows. Where a face is seen, its normal as the face's vanishing points
-give it (:func:`~recognition.modeling.profile_fit.rectangle_from_quad`) and as the body
-leaving it places it (:func:`recognition.modeling.body.bar_end_face`), each against the
-bar's true end tangent.
+does not tell a bent body's plane from its silhouette alone, and the plane error is what
+the 3D error follows. Where a bar's face is seen, its normal as the face's vanishing
+points give it (:func:`~recognition.modeling.profile_fit.rectangle_from_quad`) and as the
+body leaving it places it (:func:`recognition.modeling.body.bar_end_face`), each against
+the bar's true end tangent. Other families write ``bench/results/curved_FAMILY.json``
+unless ``--out`` says otherwise.
 
-``--true-plane`` is a diagnostic, not the product: each bar modeled from the side is
-modeled again with its true bend plane as the only plane tried, which tells what the
-plane costs.
+``--true-plane`` is a diagnostic, not the product: each body is modeled again with its
+true bend plane as the only plane tried (``ModelingOptions.bend_plane``), which tells
+what the plane costs.
 """
 
 from __future__ import annotations
@@ -90,9 +93,9 @@ def score_scene(d: Path, classifier, true_plane: bool = False) -> dict:
         "err3d": chamfer_error(res.graph, pts, np.random.default_rng(0)),
         "plane_deg": _degrees(_plane_normal(res.graph), _plane_normal(truth)),
     }
-    if masks.profiles:
+    if masks.profiles and not masks.profiles[0].cls.is_cylinder:
         row.update(face_normals(masks, truth))
-    if true_plane and not row["from_face"]:
+    if true_plane:
         n = _plane_normal(truth)
         options = ModelingOptions(bend_plane=(float(n[0]), float(n[1]), float(n[2])))
         res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=classifier, options=options)
@@ -114,19 +117,22 @@ def _summary(rows: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="101:20,202:40,303:40,404:120", help="SEED:COUNT pairs, comma-separated")
-    ap.add_argument("--out", type=Path, default=RESULTS / "bent_bars.json")
+    ap.add_argument("--families", default="bent_bar", help="one curved family, e.g. horn")
+    ap.add_argument("--out", type=Path, default=None, help="default bench/results/bent_bars.json for bent bars")
     ap.add_argument(
         "--true-plane", action="store_true", help="diagnostic: also model side-view bars in their true plane"
     )
     args = ap.parse_args()
+    family = args.families
+    out_path = args.out or RESULTS / ("bent_bars.json" if family == "bent_bar" else f"curved_{family}.json")
     classifier = trajectory_classifier()
     out = {}
     for item in args.sets.split(","):
         seed, count = (int(x) for x in item.split(":"))
         with tempfile.TemporaryDirectory() as tmp:
-            generate(SynthConfig(count=count, seed=seed, size=256, families=("bent_bar",)), Path(tmp), progress=False)
+            generate(SynthConfig(count=count, seed=seed, size=256, families=(family,)), Path(tmp), progress=False)
             rows = [score_scene(d, classifier, args.true_plane) for d in sorted(Path(tmp).glob("scene_*"))]
-        out[f"autosweep synth {count} --seed {seed} --families bent_bar"] = {
+        out[f"autosweep synth {count} --seed {seed} --families {family}"] = {
             "all": _summary(rows),
             "face_seen_rows": _summary([r for r in rows if r["face_seen"]]),
             "from_face": _summary([r for r in rows if r["from_face"]]),
@@ -134,12 +140,12 @@ def main() -> None:
             "faces_seen": sum(r["face_seen"] for r in rows),
             "rows": rows,
         }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=1) + "\n")
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(out, indent=1) + "\n")
     print(
         "| set | scenes | face seen | swept from it | 3D median | 3D mean | from the face | from the side"
         " | plane off | face normal off: vanishing points / placed |"
-        + (" side, true plane |" if args.true_plane else "")
+        + (" true plane: face / side |" if args.true_plane else "")
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if args.true_plane else ""))
     pct = lambda t, k="err3d_median": f"{100 * t[k]:.2f}%" if k in t else "—"  # noqa: E731
@@ -150,7 +156,11 @@ def main() -> None:
             f"| `{name}` | {a['scenes']} | {s['faces_seen']} | {f['scenes']} | {pct(a)} | {pct(a, 'err3d_mean')} | "
             f"{pct(f)} | {pct(side)} | {deg(a, 'plane_deg_median')} | "
             f"{deg(seen, 'vanishing_deg_median')} / {deg(seen, 'placed_deg_median')} |"
-            + (f" {pct(side, 'err3d_true_plane_median')} |" if args.true_plane else "")
+            + (
+                f" {pct(f, 'err3d_true_plane_median')} / {pct(side, 'err3d_true_plane_median')} |"
+                if args.true_plane
+                else ""
+            )
         )
 
 

@@ -19,7 +19,7 @@ from recognition.modeling import axis as axis_mod
 from recognition.modeling.box_fit import fit_box
 from recognition.modeling.fitted import Fitted, silhouette_iou
 from recognition.modeling.options import ModelingOptions
-from recognition.modeling.planes import ends_hidden, image_step, lift_in_best_plane, plane_candidates
+from recognition.modeling.planes import ends_hidden, given_plane, image_step, lift_in_best_plane, plane_candidates
 from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Circle3D,
@@ -203,7 +203,10 @@ def _curved_planes(
 ) -> list[np.ndarray]:
     """The normals of the planes a curved body's axis is tried in: a round tube's turn
     about its profile's axis ``a``; a bar bends about one of its face's sides, and its
-    far end showed no face (:func:`ends_hidden`). Plane search off: the first only."""
+    far end showed no face (:func:`ends_hidden`). Plane search off: the first only; a
+    given ``bend_plane`` (a diagnostic): that one, on the side of the first."""
+    if options.bend_plane is not None:
+        return given_plane(options.bend_plane, ref)
     if isinstance(prof, Circle3D):
         planes = plane_candidates(a, ref)
     else:

@@ -44,9 +44,9 @@ class ModelingOptions:
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
-    plane a curved body seen from the side is lifted onto, instead of the planes
-    searched (``bench/bench_bent_bars.py --true-plane`` gives the true one, to tell what
-    the choice of plane costs).
+    plane a curved body is lifted onto, seen from the side or swept from its profile,
+    instead of the planes searched (``bench/bench_bent_bars.py --true-plane`` gives the
+    true one, to tell what the choice of plane costs).
     """
 
     contact_placement: bool = True

@@ -37,6 +37,13 @@ def plane_candidates(a: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
     return [math.cos(t) * ref + math.sin(t) * side for t in np.radians(PLANE_TURNS_DEG)]
 
 
+def given_plane(normal: tuple[float, float, float], toward: np.ndarray) -> list[np.ndarray]:
+    """A given bend plane (``ModelingOptions.bend_plane``, a diagnostic) as the one
+    candidate, its normal on the side of ``toward`` as the searched ones are."""
+    n = np.asarray(normal, dtype=float)
+    return [n if n @ toward >= 0 else -n]
+
+
 #: An end face counts as turned to the camera when its outward normal is more than this
 #: many degrees off square to the view ray there.
 END_SEEN_DEG = 15.0

@@ -18,7 +18,7 @@ from recognition.modeling.body import box_sweep, extend_to_boundary
 from recognition.modeling.box_fit import fit_box
 from recognition.modeling.fitted import Fitted
 from recognition.modeling.options import ModelingOptions
-from recognition.modeling.planes import ends_hidden, lift_in_best_plane, onto_plane, plane_candidates
+from recognition.modeling.planes import ends_hidden, given_plane, lift_in_best_plane, onto_plane, plane_candidates
 from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Rect3D,
@@ -80,8 +80,7 @@ def fit_side_view(
         # The plane may turn about the chord, as a profile's plane turns about its axis.
         normals = plane_candidates(chord / np.linalg.norm(chord), plane_n)
         if options.bend_plane is not None:
-            given = np.asarray(options.bend_plane, dtype=float)
-            normals = [given if given @ plane_n >= 0 else -given]
+            normals = given_plane(options.bend_plane, plane_n)
         elif square and options.plane_search:
             # No end face was seen: no plane that turns one to the camera is the bar's.
             normals = ends_hidden(path2, pts3[0], normals, k) or normals

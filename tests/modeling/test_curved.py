@@ -217,25 +217,36 @@ def test_a_bent_bar_from_its_face_bends_where_its_far_end_hides(tmp_path: Path, 
     assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= 0.02
 
 
-def test_a_given_bend_plane_is_the_one_a_side_view_bar_lies_in(tmp_path: Path):
-    # The benchmark's diagnostic (bench_bent_bars.py --true-plane) gives each side-view
-    # bar its true plane; the model must then lie in it, and come out near the truth
-    # (this bar, in the plane the search chooses: 12.9%).
+@pytest.mark.parametrize(
+    "family, seed, index, from_face, bound",
+    [
+        # A side-view bar (in the plane the search chooses: 12.9%).
+        ("bent_bar", 404, 4, False, 0.015),
+        # A horn swept from its narrow end's face (searched: 15.5%, its plane 81 degrees off).
+        ("horn", 202, 37, True, 0.015),
+    ],
+)
+def test_a_given_bend_plane_is_the_one_the_body_lies_in(tmp_path: Path, family, seed, index, from_face, bound):
+    # The benchmark's diagnostic (bench_bent_bars.py --true-plane) gives each curved
+    # body its true plane; the model must then lie in it and come out near the truth,
+    # whether seen from the side or swept from a face.
     from autosweep_cad.pipeline.evaluate import chamfer_error, surface_samples
     from autosweep_cad.pipeline.run import trajectory_classifier
     from recognition.modeling import ModelingOptions
 
-    write_scene(SynthConfig(count=120, seed=404, size=256, families=("bent_bar",)), 4, tmp_path)
-    d = tmp_path / "scene_000004"
+    write_scene(SynthConfig(count=max(120, index + 1), seed=seed, size=256, families=(family,)), index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
     truth = load_graph(d / "parts.json")
     assert truth.camera is not None
     masks = read_masks(d / "masks")
-    assert not masks.profiles
+    assert bool(masks.profiles) == from_face
     n = _camera_normal(truth, truth.parts[0])
     options = ModelingOptions(bend_plane=(float(n[0]), float(n[1]), float(n[2])))
-    graph = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier(), options=options).graph
-    (part,) = graph.parts
-    assert _angle(n, _camera_normal(graph, part)) <= 1.0
+    res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier(), options=options)
+    if from_face:  # swept from the face, not refused and modeled without it
+        assert not any("profile-less" in w for w in res.warnings)
+    (part,) = res.graph.parts
+    assert _angle(n, _camera_normal(res.graph, part)) <= 1.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
-    assert chamfer_error(graph, pts, np.random.default_rng(0)) <= 0.015
+    assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= bound
