@@ -58,14 +58,21 @@ def _degrees(u: np.ndarray, v: np.ndarray) -> float:
 
 
 def face_normals(masks: MaskSet, truth: PartGraph) -> dict:
-    """Degrees between the bar's true end tangent and its seen face's normal, from the
-    vanishing points and as placed by the body (NaN where a fit gives none)."""
+    """Degrees between the body's true end tangent and its seen face's normal: a bar's
+    from the vanishing points and as placed by the body, a round face's from its
+    ellipse (NaN where a fit gives none)."""
     assert truth.camera is not None
     k = Intrinsics.square(truth.camera.fx, masks.width, masks.height)
     tip = np.asarray(truth.camera.world_from_camera)[:3, :3].T @ sample_path(axis_edge(truth.parts[0])).tangents[-1]
     face = masks.profiles[0]
     union = np.logical_or.reduce([i.mask for i in masks.instances])
     out = {}
+    if face.cls.is_cylinder:
+        try:
+            out["circle_deg"] = _degrees(body.tube_end_face(face, union, k).normal, tip)
+        except BadInputError:
+            out["circle_deg"] = math.nan
+        return out
     # The previous release has no placed face (run against it, the bench gives NaN there).
     placed = getattr(body, "bar_end_face", None)
     fits = {"vanishing_deg": lambda q: rectangle_from_quad(q, k)}
@@ -93,7 +100,7 @@ def score_scene(d: Path, classifier, true_plane: bool = False) -> dict:
         "err3d": chamfer_error(res.graph, pts, np.random.default_rng(0)),
         "plane_deg": _degrees(_plane_normal(res.graph), _plane_normal(truth)),
     }
-    if masks.profiles and not masks.profiles[0].cls.is_cylinder:
+    if masks.profiles:
         row.update(face_normals(masks, truth))
     if true_plane:
         n = _plane_normal(truth)
@@ -105,7 +112,7 @@ def score_scene(d: Path, classifier, true_plane: bool = False) -> dict:
 
 def _summary(rows: list[dict]) -> dict:
     out: dict = {"scenes": len(rows)}
-    for key in ("err3d", "plane_deg", "err3d_true_plane", "vanishing_deg", "placed_deg"):
+    for key in ("err3d", "plane_deg", "err3d_true_plane", "vanishing_deg", "placed_deg", "circle_deg"):
         vals = [r[key] for r in rows if key in r and not math.isnan(r[key])]
         if vals:
             out[f"{key}_median"] = statistics.median(vals)
@@ -144,7 +151,7 @@ def main() -> None:
     out_path.write_text(json.dumps(out, indent=1) + "\n")
     print(
         "| set | scenes | face seen | swept from it | 3D median | 3D mean | from the face | from the side"
-        " | plane off | face normal off: vanishing points / placed |"
+        " | plane off | face normal off: vanishing points / placed (a bar's), or its ellipse (a round face's) |"
         + (" true plane: face / side |" if args.true_plane else "")
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if args.true_plane else ""))
@@ -155,7 +162,11 @@ def main() -> None:
         print(
             f"| `{name}` | {a['scenes']} | {s['faces_seen']} | {f['scenes']} | {pct(a)} | {pct(a, 'err3d_mean')} | "
             f"{pct(f)} | {pct(side)} | {deg(a, 'plane_deg_median')} | "
-            f"{deg(seen, 'vanishing_deg_median')} / {deg(seen, 'placed_deg_median')} |"
+            + (
+                f"{deg(seen, 'circle_deg_median')} |"
+                if "circle_deg_median" in seen
+                else f"{deg(seen, 'vanishing_deg_median')} / {deg(seen, 'placed_deg_median')} |"
+            )
             + (
                 f" {pct(f, 'err3d_true_plane_median')} / {pct(side, 'err3d_true_plane_median')} |"
                 if args.true_plane

@@ -88,8 +88,8 @@ def _end_face(
     it, the sweep's start, its first size and section half-sizes, and for a straight box
     the length and taper the box fit found (None, 1.0 otherwise)."""
     if cyl:
-        circle, a = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
-        return circle, a, circle.centre, circle.radius, None, None, 1.0
+        circle = tube_end_face(profile, union, k)
+        return circle, -circle.normal, circle.centre, circle.radius, None, None, 1.0
     quad = fit_quad(profile.mask, profile.source)
     box_len, box_taper = None, 1.0
     if p_curved is not None and p_curved > CURVED_UNSURE[1]:
@@ -99,6 +99,14 @@ def _end_face(
         rect, box_len, box_taper = fit_box(quad, profile.mask, union, k)
     # Section half-sizes along (ref = rect.v, tangent x ref = rect.u): height, then width.
     return rect, -rect.normal, rect.centre, 1.0, (rect.height / 2, rect.width / 2), box_len, box_taper
+
+
+def tube_end_face(profile: Instance, union: np.ndarray, k: Intrinsics) -> Circle3D:
+    """A round body's end face: the 3D circle, of the two its profile's ellipse allows,
+    whose axis into the body points, in the image, at the body's mass (its normal
+    points out of the body)."""
+    circle, _ = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
+    return circle
 
 
 #: Where a bent bar leaves its end face, its axis is read from the face's centre to the
