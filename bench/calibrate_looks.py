@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_recognition import score_set
 from calibrate_fine import arguments, choose, print_grid, search
-from calibrate_objectness import _describe, _scenes
+from calibrate_objectness import HELD_OUT_640, _describe, _scenes
 
 from recognition.vision.segment import LOOKS
 
@@ -40,10 +40,7 @@ from recognition.vision.segment import LOOKS
 SCORES = (None, 0.1, 0.2, 0.3)
 #: The held-out sets at an ordinary photo's size (under ``--data`` in the
 #: folder NAME_640; the keys are the roles ``calibrate_fine.choose`` reads).
-SETS = {
-    "held_out_photographic": dict(count=300, seed=46000, size=640, style="photographic"),
-    "held_out_default": dict(count=200, seed=47000, size=640),
-}
+SETS = HELD_OUT_640
 
 
 def _score(looks: float | None, sets: dict[str, list[Path]]) -> dict[str, dict]:

@@ -1,14 +1,23 @@
 """Fit the objectness model on synthetic scenes and choose its threshold on held-out ones.
 
     python bench/calibrate_objectness.py [--data data/objectness] [--photos data/photos]
+        [--sizes 256,640] [--looks 0.1]
 
-The sets are generated into ``--data`` (kept there and resumed; 256 px; the photographic
-ones need the photo library, ``python -m recognition.synth.library``):
+The sets are generated into ``--data`` (kept there and resumed; the photographic ones
+need the photo library, ``python -m recognition.synth.library``). At 256 px:
 
 * fitting: ``autosweep synth 800 --seed 41000 --style photographic``, ``400 --seed 42000``
   and ``200 --seed 43000 --busy``;
 * choosing the threshold: ``autosweep synth 200 --seed 44000 --style photographic`` and
   ``150 --seed 45000``.
+
+With ``--sizes 256,640`` the same fitting sets are also rendered at 640 px, the size of
+ordinary photos (folders ``NAME_640``), and the threshold is also scored on the 640-px
+held-out sets the looks are chosen on (:data:`HELD_OUT_640`: ``autosweep synth 300 --seed
+46000 --size 640 --style photographic`` and ``200 --seed 47000 --size 640``). With
+``--looks SCORE`` the proposals include the looks at objects apart
+(:mod:`recognition.vision.looks`; they run on the 640-px scenes only), whose groups are
+chosen by the objectness model shipped when the calibration starts.
 
 No network was trained on these seeds. Each scene runs through the shipped GeoNet and
 its refinement (:meth:`~recognition.vision.segment.Segmenter.proposals`); every refined
@@ -33,6 +42,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +55,7 @@ from autosweep_cad.errors import NothingFoundError
 from recognition.masks import load_photo
 from recognition.metrics import ON_OBJECT, MaskScores, on_object
 from recognition.synth.engine import SynthConfig, generate, scene_masks
-from recognition.vision.objectness import FEATURES, Objectness, proposal_features
+from recognition.vision.objectness import FEATURES, Objectness, proposal_features, shipped_objectness
 from recognition.vision.segment import Segmenter
 
 FIT_SETS = {
@@ -56,6 +66,12 @@ FIT_SETS = {
 HELD_OUT_SETS = {
     "held_out_photographic": dict(count=200, seed=44000, style="photographic"),
     "held_out_default": dict(count=150, seed=45000),
+}
+#: The held-out sets at an ordinary photo's size, under ``--data`` in NAME_640 (the looks
+#: are chosen on them too, ``bench/calibrate_looks.py``).
+HELD_OUT_640 = {
+    "held_out_photographic": dict(count=300, seed=46000, size=640, style="photographic"),
+    "held_out_default": dict(count=200, seed=47000, size=640),
 }
 #: 0.0 keeps every instance: the network alone.
 THRESHOLDS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
@@ -78,6 +94,21 @@ def held_out_cells(sets: dict[str, dict]) -> str:
     )
 
 
+def sets_at(sizes: list[int]) -> tuple[dict[str, dict], dict[str, dict]]:
+    """The fitting and held-out sets (folder name: spec) for these photo sizes."""
+    fits, held = {}, {}
+    for size in sizes:
+        at = "" if size == 256 else f"_{size}"
+        fits |= {f"{n}{at}": (s if size == 256 else {**s, "size": size}) for n, s in FIT_SETS.items()}
+        if size == 256:
+            held |= HELD_OUT_SETS
+        elif size == 640:
+            held |= {f"{n}_640": s for n, s in HELD_OUT_640.items()}
+        else:
+            raise SystemExit(f"calibrate_objectness: no held-out sets at {size} px (256 or 640)")
+    return fits, held
+
+
 def _scenes(root: Path, name: str, spec: dict, photos: Path) -> list[Path]:
     cfg = SynthConfig(photos=str(photos), **spec)
     generate(cfg, root / name, progress=False)
@@ -89,6 +120,10 @@ def _rows(seg: Segmenter, scene: Path):
     found = seg.proposals(load_photo(scene / "image.jpg"))
     true = scene_masks(scene)
     objects = np.logical_or.reduce([m for _, m in true]) if true else np.zeros(found.shape, bool)
+    # The proposals are at the working resolution, which a photo over 512 px is shrunk to.
+    work = found.work.shape[:2]
+    if objects.shape != work:
+        objects = cv2.resize(objects.astype(np.uint8), (work[1], work[0]), interpolation=cv2.INTER_NEAREST) > 0
     feats = proposal_features(found.probs, found.work, found.maps) if found.probs else []
     labels = [on_object(p >= 0.5, objects) for _, _, p in found.probs]
     return found, feats, labels, true
@@ -108,9 +143,22 @@ def _fit_rows(seg: Segmenter, sets: list[list[Path]]) -> tuple[np.ndarray, np.nd
     return _matrix(xs), np.array(ys, bool)
 
 
-def _held_out(seg: Segmenter, scenes: list[Path], model: Objectness) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
-    """Scores per threshold, and (network score, objectness, label) per instance."""
-    grid = {t: MaskScores() for t in THRESHOLDS}
+def _predicted(seg: Segmenter, found, kept: list) -> list:
+    """What the run makes of the kept proposals, as the metrics take it."""
+    try:
+        s = seg.finish(found, kept)
+    except NothingFoundError:  # the run says "no part found" and writes nothing
+        return []
+    return [(i.cls, i.mask, s.scores[i.name]) for i in s.masks.instances]
+
+
+def _held_out(
+    seg: Segmenter, scenes: list[Path], model: Objectness, shipped: Objectness
+) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+    """Scores per threshold of ``model``, and of the ``shipped`` model at its own threshold
+    (key ``"shipped"``) on the same proposals; and (network score, objectness, label)
+    per instance."""
+    grid: dict = {t: MaskScores() for t in THRESHOLDS} | {SHIPPED: MaskScores()}
     raw, obj, lab = [], [], []
     for scene in scenes:
         found, feats, labels, true = _rows(seg, scene)
@@ -118,30 +166,35 @@ def _held_out(seg: Segmenter, scenes: list[Path], model: Objectness) -> tuple[di
         raw += [s for (_, s, _), f in zip(found.probs, feats, strict=True) if f]
         obj += [p for p, f in zip(p_obj, feats, strict=True) if f]
         lab += [y for y, f in zip(labels, feats, strict=True) if f]
-        for t, scores in grid.items():
+        for t in THRESHOLDS:
             kept = [pr for pr, p in zip(found.probs, p_obj, strict=True) if p >= t]
-            try:
-                s = seg.finish(found, kept)
-                pred = [(i.cls, i.mask, s.scores[i.name]) for i in s.masks.instances]
-            except NothingFoundError:  # the run says "no part found" and writes nothing
-                pred = []
-            scores.add(true, pred)
+            grid[t].add(true, _predicted(seg, found, kept))
+        kept = [pr for pr, f in zip(found.probs, feats, strict=True) if f and shipped(f) >= shipped.threshold]
+        grid[SHIPPED].add(true, _predicted(seg, found, kept))
     summary = {t: {k: round(v, 4) for k, v in s.summary().items()} for t, s in grid.items()}
     return summary, np.array(raw), np.array(obj), np.array(lab, bool)
 
 
-def _choose(grids: dict) -> float:
+#: The key of the shipped model's scores in a held-out grid.
+SHIPPED = "shipped"
+
+
+def _choose(grids: dict) -> float | None:
     """The threshold with the best mean IoU averaged over the held-out sets, among those
-    that leave the default-style set's mean IoU and AP@0.7 no lower than the network
-    alone gives (issue 15: the default style no worse than before)."""
-    alone = grids["held_out_default"][0.0]
+    that leave every default-style set's mean IoU and AP@0.7 no lower than the network
+    alone gives (issue 15: the default style no worse than before), and that are a fair
+    replacement for the shipped model: no set with more false parts per photo, and no
+    default-style set with a lower AP@0.7, than it gives on the same proposals. None
+    when no threshold is."""
+    defaults = [g for name, g in grids.items() if name.startswith("held_out_default")]
     allowed = [
         t
         for t in THRESHOLDS
-        if grids["held_out_default"][t]["iou_mean"] >= alone["iou_mean"]
-        and grids["held_out_default"][t]["ap70_mean"] >= alone["ap70_mean"]
+        if all(g[t]["iou_mean"] >= g[0.0]["iou_mean"] and g[t]["ap70_mean"] >= g[0.0]["ap70_mean"] for g in defaults)
+        and all(g[t]["ap70_mean"] >= g[SHIPPED]["ap70_mean"] for g in defaults)
+        and all(g[t]["false_parts_per_photo"] <= g[SHIPPED]["false_parts_per_photo"] for g in grids.values())
     ]
-    return max(allowed, key=lambda t: (np.mean([g[t]["iou_mean"] for g in grids.values()]), t))
+    return max(allowed, key=lambda t: (np.mean([g[t]["iou_mean"] for g in grids.values()]), t), default=None)
 
 
 def _commit() -> str:
@@ -154,17 +207,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data" / "objectness")
     ap.add_argument("--photos", type=Path, default=ROOT / "data" / "photos")
+    ap.add_argument("--sizes", default="256", help="photo sizes to fit and score at: 256 or 256,640")
+    ap.add_argument("--looks", type=float, default=None, help="with the looks at objects apart from this score")
     args = ap.parse_args()
-    seg = Segmenter(objectness=False)
-    fit_sets = [_scenes(args.data, n, s, args.photos) for n, s in FIT_SETS.items()]
+    fit_specs, held_specs = sets_at([int(v) for v in args.sizes.split(",")])
+    # The looks choose their groups with an objectness model: the one shipped now.
+    seg = Segmenter(objectness=False) if args.looks is None else Segmenter(looks=args.looks)
+    before = shipped_objectness()  # the model a new one must be a fair replacement for
+    fit_sets = [_scenes(args.data, n, s, args.photos) for n, s in fit_specs.items()]
     x, y = _fit_rows(seg, fit_sets)
     w = fit(x, y.astype(float))
     weights = {"bias": float(w[0]), **{k: float(v) for k, v in zip(FEATURES, w[1:], strict=True)}}
     report: dict = {"fit_rows": len(y), "fit_on_object": int(y.sum()), "fit_auc": round(auc(predict(w, x), y), 4)}
     grids = {}
-    for name, spec in HELD_OUT_SETS.items():
+    for name, spec in held_specs.items():
         scenes = _scenes(args.data, name, spec, args.photos)
-        grid, raw, obj, lab = _held_out(seg, scenes, Objectness(weights, 0.0))
+        grid, raw, obj, lab = _held_out(seg, scenes, Objectness(weights, 0.0), before)
         grids[name] = grid
         report[name] = {
             "set": _describe(spec),
@@ -176,16 +234,28 @@ def main() -> None:
         }
     best = _choose(grids)
     report["threshold"] = best
+    report["shipped_before"] = {"threshold": before.threshold}
+    (ROOT / "bench" / "results").mkdir(exist_ok=True)
+    (ROOT / "bench" / "results" / "objectness.json").write_text(json.dumps(report, indent=1) + "\n")
+    _print(report, best, held_specs)
+    if best is None:
+        print("no threshold is a fair replacement for the shipped model; recognition/vision/objectness.json kept")
+        return
+    flags = ("" if args.sizes == "256" else f" --sizes {args.sizes}") + (
+        "" if args.looks is None else f" --looks {args.looks}"
+    )
     shipped = {
         "provenance": {
-            "command": "python bench/calibrate_objectness.py",
+            "command": "python bench/calibrate_objectness.py" + flags,
             "commit": _commit(),
-            "fit_sets": [_describe(s) for s in FIT_SETS.values()],
-            "held_out_sets": [_describe(s) for s in HELD_OUT_SETS.values()],
+            "fit_sets": [_describe(s) for s in fit_specs.values()],
+            "held_out_sets": [_describe(s) for s in held_specs.values()],
             "label": f"an instance is on an object when >= {ON_OBJECT} of its pixels lie on a true instance",
             "threshold": "the best mean mask IoU averaged over the held-out sets, of "
             + str(list(THRESHOLDS))
-            + ", among those leaving the held-out default set's mean IoU and AP@0.7 no lower than at 0",
+            + ", among those leaving each held-out default set's mean IoU and AP@0.7 no lower than at 0"
+            + ", and no set with more false parts per photo, nor a default set with a lower AP@0.7, than the"
+            + " model shipped before gave on the same proposals",
             "held_out": {
                 n: {k: v for k, v in r.items() if k != "by_threshold"} for n, r in report.items() if n in grids
             },
@@ -194,22 +264,20 @@ def main() -> None:
         "threshold": best,
     }
     (ROOT / "recognition" / "vision" / "objectness.json").write_text(json.dumps(shipped, indent=1) + "\n")
-    (ROOT / "bench" / "results").mkdir(exist_ok=True)
-    (ROOT / "bench" / "results" / "objectness.json").write_text(json.dumps(report, indent=1) + "\n")
-    _print(report, best)
 
 
-def _print(report: dict, best: float) -> None:
+def _print(report: dict, best: float | None, held_specs: dict) -> None:
     print(f"fitted on {report['fit_rows']} instances ({report['fit_on_object']} on objects); threshold {best}")
     print("| set | threshold | mean IoU | AP@0.5 | AP@0.7 | AP@0.9 | false parts per photo |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    for name in HELD_OUT_SETS:
+    for name in held_specs:
         r = report[name]
         print(f"<!-- {name}: AUC network score {r['auc_network_score']}, objectness {r['auc_objectness']} -->")
         for t, g in r["by_threshold"].items():
-            mark = " (shipped)" if float(t) == best else ""
+            mark = " (chosen)" if t != SHIPPED and float(t) == best else ""
+            label = f"model shipped before, at {report['shipped_before']['threshold']}" if t == SHIPPED else t
             print(
-                f"| {r['set']} | {t}{mark} | {g['iou_mean']:.3f} | {g['ap50_mean']:.3f} | {g['ap70_mean']:.3f} | "
+                f"| {r['set']} | {label}{mark} | {g['iou_mean']:.3f} | {g['ap50_mean']:.3f} | {g['ap70_mean']:.3f} | "
                 f"{g['ap90_mean']:.3f} | {g['false_parts_per_photo']:.2f} |"
             )
 

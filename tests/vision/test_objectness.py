@@ -122,3 +122,36 @@ def test_run_no_objectness_keeps_what_the_test_would_drop(tmp_path, monkeypatch,
         assert (tmp_path / "kept" / "model.step").is_file()
     finally:
         run._segmenter.cache_clear()
+
+
+def _calibration():
+    """bench/calibrate_objectness.py as a module (the rule that chooses the threshold)."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    bench = str(Path(__file__).resolve().parents[2] / "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    return importlib.import_module("calibrate_objectness")
+
+
+def _row(iou: float, ap70: float, false_parts: float) -> dict:
+    return {"iou_mean": iou, "ap70_mean": ap70, "false_parts_per_photo": false_parts}
+
+
+def test_the_threshold_is_never_one_with_more_false_parts_than_the_model_before():
+    cal = _calibration()
+    ts = cal.THRESHOLDS
+    # Mean IoU peaks at 0.5, false parts fall as the threshold rises; the model shipped
+    # before gave 0.31 false parts per photo on the same proposals.
+    photographic = {t: _row(0.6 + 0.01 * min(t, 0.5), 0.3, 1.0 - t) for t in ts} | {cal.SHIPPED: _row(0.6, 0.3, 0.31)}
+    default = {t: _row(0.8, 0.5, 0.2) for t in ts} | {cal.SHIPPED: _row(0.8, 0.5, 0.2)}
+    grids = {"held_out_photographic": photographic, "held_out_default": default}
+    assert cal._choose(grids) == 0.7  # 0.5 and 0.6 leave more false parts than before
+    photographic[0.7] = _row(0.6, 0.3, 0.32)
+    assert cal._choose(grids) is None  # none is a fair replacement: the model is kept
+    # A default-style set whose AP@0.7 falls below the model's before rules a threshold out.
+    photographic[0.7] = _row(0.6, 0.3, 0.29)
+    default[0.7] = _row(0.8, 0.49, 0.2)
+    assert cal._choose(grids) is None
