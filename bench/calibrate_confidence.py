@@ -15,7 +15,9 @@ Two logistic models (autosweep_cad/pipeline/confidence.py names their features) 
 on the calibration set by Newton's method with a small ridge, and written with their
 provenance to autosweep_cad/pipeline/confidence.json. The held-out set gives the area under
 the ROC curve and the Brier score of each, written to bench/results/confidence.json and
-printed as the table the README quotes. The real photos are never used.
+printed as the table the README quotes, with the weights shipped before scored on the same
+held-out parts and models (``held_out_before``), so that a refit after a change upstream
+is weighed against what it replaces. The real photos are never used.
 """
 
 from __future__ import annotations
@@ -94,6 +96,36 @@ def _model_x(models: list, wp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xs, float), np.array(ys, bool)
 
 
+def _shipped() -> tuple[np.ndarray, np.ndarray]:
+    """The part and model weights shipped now, as ``fit`` returns them."""
+    cal = json.loads((ROOT / "autosweep_cad" / "pipeline" / "confidence.json").read_text())
+    part, model = cal["part"]["weights"], cal["model"]["weights"]
+    return (
+        np.array([part["bias"], *(part[k] for k in PART_FEATURES)]),
+        np.array([model["bias"], *(model[k] for k in MODEL_FEATURES)]),
+    )
+
+
+def _scores(prow: list, models: list, wp: np.ndarray, wm: np.ndarray) -> dict:
+    """AUC and Brier score of part weights ``wp`` and model weights ``wm`` on a set's rows."""
+    x = np.array([[f[k] for k in PART_FEATURES] for f, _ in prow], float)
+    y = np.array([g for _, g in prow], bool)
+    mxs, mys = _model_x(models, wp)
+    pp, pm = predict(wp, x), predict(wm, mxs)
+    return {
+        "parts": len(y),
+        "parts_good": int(y.sum()),
+        "part_auc": round(auc(pp, y), 3),
+        "part_brier": round(float(np.mean((pp - y) ** 2)), 3),
+        "models": len(mys),
+        "models_good": int(mys.sum()),
+        "model_auc": round(auc(pm, mys), 3),
+        "model_brier": round(float(np.mean((pm - mys) ** 2)), 3),
+        "low_confidence_share_of_bad": round(float(np.mean(pm[~mys] < 0.5)), 3) if (~mys).any() else None,
+        "low_confidence_share_of_good": round(float(np.mean(pm[mys] < 0.5)), 3) if mys.any() else None,
+    }
+
+
 def _make_set(root: Path, count: int, seed: int) -> Path:
     generate(SynthConfig(count=count, seed=seed, size=256), root / "default", progress=False)
     generate(SynthConfig(count=count // 2, seed=seed + 50, size=256, busy=True), root / "busy", progress=False)
@@ -117,24 +149,8 @@ def main() -> None:
     wp = fit(px, py.astype(float))
     mx, my = _model_x(sets["calibration"][1], wp)
     wm = fit(mx, my.astype(float))
-    report = {}
-    for name, (prow, models) in sets.items():
-        x = np.array([[f[k] for k in PART_FEATURES] for f, _ in prow], float)
-        y = np.array([g for _, g in prow], bool)
-        mxs, mys = _model_x(models, wp)
-        pp, pm = predict(wp, x), predict(wm, mxs)
-        report[name] = {
-            "parts": len(y),
-            "parts_good": int(y.sum()),
-            "part_auc": round(auc(pp, y), 3),
-            "part_brier": round(float(np.mean((pp - y) ** 2)), 3),
-            "models": len(mys),
-            "models_good": int(mys.sum()),
-            "model_auc": round(auc(pm, mys), 3),
-            "model_brier": round(float(np.mean((pm - mys) ** 2)), 3),
-            "low_confidence_share_of_bad": round(float(np.mean(pm[~mys] < 0.5)), 3) if (~mys).any() else None,
-            "low_confidence_share_of_good": round(float(np.mean(pm[mys] < 0.5)), 3) if mys.any() else None,
-        }
+    report = {name: _scores(prow, models, wp, wm) for name, (prow, models) in sets.items()}
+    report["held_out_before"] = _scores(*sets["held_out"], *_shipped())
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
     ).stdout.strip()

@@ -32,9 +32,11 @@ resolution (:data:`FEATURES`):
 - ``beside``: the share of its ring on other bodies (a handle or a spout, which has no
   profile of its own, is held by the body it joins).
 
-A logistic model of these is fitted on held-out synthetic scenes, default and
-photographic (``python bench/calibrate_objectness.py``; never on the real photos), and
-shipped with its provenance and threshold in ``objectness.json`` beside this module.
+A logistic model of these is fitted on synthetic scenes no network saw, default and
+photographic, at the networks' 256 px and at an ordinary photo's 640 px with the looks at
+objects apart among the proposals (``python bench/calibrate_objectness.py --sizes 256,640
+--looks 0.1``; never on the real photos), and shipped with its provenance and threshold
+in ``objectness.json`` beside this module.
 Instances below the threshold are dropped before the layer rules are applied.
 """
 

@@ -49,7 +49,8 @@ MIRROR = False
 #: The least score of an instance (kept by the objectness test) that seeds a look at its
 #: group of objects when the joint box is too large for the second look
 #: (recognition.vision.looks); None: no such looks. Chosen on held-out synthetic scenes
-#: at 640 px (`python bench/calibrate_looks.py`), never on real photos.
+#: at 640 px (`python bench/calibrate_looks.py`), never on real photos; off again with the
+#: objectness model fitted at 256 and 640 px: every seed score still adds false parts.
 LOOKS: float | None = None
 #: A box prompt is segmented in a crop grown by this share of the box's longer side on
 #: each side (clipped to the photo): the network sees the object's edges against some
