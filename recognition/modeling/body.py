@@ -33,11 +33,11 @@ from recognition.modeling.profile_fit import (
 from recognition.modeling.sweep import FRAMES, SweptAxis, section_points, sweep_axis
 
 
-def _choose_circle(cands: list[Circle3D], body: np.ndarray, k: Intrinsics) -> tuple[Circle3D, np.ndarray]:
+def _choose_circle(cands: list[Circle3D], body: np.ndarray, k: Intrinsics) -> Circle3D:
     """The candidate whose axis (into the body) points, in the image, at the body's mass."""
     ys, xs = np.nonzero(body)
     centroid = np.array([xs.mean(), ys.mean()]) + 0.5
-    best, best_err, best_dir = cands[0], math.inf, -cands[0].normal
+    best, best_err = cands[0], math.inf
     for c in cands:
         a = -c.normal  # into the body
         p0, p1 = k.project(np.array([c.centre, c.centre + a * c.radius]))
@@ -48,8 +48,8 @@ def _choose_circle(cands: list[Circle3D], body: np.ndarray, k: Intrinsics) -> tu
         else:
             err = math.acos(np.clip(d @ want / (np.linalg.norm(d) * np.linalg.norm(want)), -1, 1))
         if err < best_err:
-            best, best_err, best_dir = c, err, a
-    return best, best_dir
+            best, best_err = c, err
+    return best
 
 
 def _line_exit(mask: np.ndarray, k: Intrinsics, start: np.ndarray, direction: np.ndarray, length: float) -> float:
@@ -105,8 +105,7 @@ def tube_end_face(profile: Instance, union: np.ndarray, k: Intrinsics) -> Circle
     """A round body's end face: the 3D circle, of the two its profile's ellipse allows,
     whose axis into the body points, in the image, at the body's mass (its normal
     points out of the body)."""
-    circle, _ = _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
-    return circle
+    return _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
 
 
 #: Where a bent bar leaves its end face, its axis is read from the face's centre to the

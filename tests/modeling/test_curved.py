@@ -218,15 +218,15 @@ def test_a_bent_bar_from_its_face_bends_where_its_far_end_hides(tmp_path: Path, 
 
 
 @pytest.mark.parametrize(
-    "family, seed, index, from_face, bound",
+    "family, seed, index, from_face",
     [
         # A side-view bar (in the plane the search chooses: 12.9%).
-        ("bent_bar", 404, 4, False, 0.015),
+        ("bent_bar", 404, 4, False),
         # A horn swept from its narrow end's face (searched: 15.5%, its plane 81 degrees off).
-        ("horn", 202, 37, True, 0.015),
+        ("horn", 202, 37, True),
     ],
 )
-def test_a_given_bend_plane_is_the_one_the_body_lies_in(tmp_path: Path, family, seed, index, from_face, bound):
+def test_a_given_bend_plane_is_the_one_the_body_lies_in(tmp_path: Path, family, seed, index, from_face):
     # The benchmark's diagnostic (bench_bent_bars.py --true-plane) gives each curved
     # body its true plane; the model must then lie in it and come out near the truth,
     # whether seen from the side or swept from a face.
@@ -249,4 +249,4 @@ def test_a_given_bend_plane_is_the_one_the_body_lies_in(tmp_path: Path, family, 
     assert _angle(n, _camera_normal(res.graph, part)) <= 1.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
-    assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= bound
+    assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= 0.015

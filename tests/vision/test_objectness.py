@@ -11,6 +11,7 @@ from autosweep_cad.errors import NothingFoundError
 from recognition.masks import MaskClass
 from recognition.vision.objectness import FEATURES, Objectness, proposal_features, shipped_objectness
 from recognition.vision.refine import image_maps
+from tests.helpers import bench_module
 
 
 def _scene() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -124,24 +125,12 @@ def test_run_no_objectness_keeps_what_the_test_would_drop(tmp_path, monkeypatch,
         run._segmenter.cache_clear()
 
 
-def _calibration():
-    """bench/calibrate_objectness.py as a module (the rule that chooses the threshold)."""
-    import importlib
-    import sys
-    from pathlib import Path
-
-    bench = str(Path(__file__).resolve().parents[2] / "bench")
-    if bench not in sys.path:
-        sys.path.insert(0, bench)
-    return importlib.import_module("calibrate_objectness")
-
-
 def _row(iou: float, ap70: float, false_parts: float) -> dict:
     return {"iou_mean": iou, "ap70_mean": ap70, "false_parts_per_photo": false_parts}
 
 
 def test_the_threshold_is_never_one_with_more_false_parts_than_the_model_before():
-    cal = _calibration()
+    cal = bench_module("calibrate_objectness")  # the rule that chooses the threshold
     ts = cal.THRESHOLDS
     # Mean IoU peaks at 0.5, false parts fall as the threshold rises; the model shipped
     # before gave 0.31 false parts per photo on the same proposals.
