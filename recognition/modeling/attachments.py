@@ -58,10 +58,11 @@ def _end_offsets(parent: Fitted, centres: np.ndarray) -> list[tuple[np.ndarray, 
 
 def bridged_to(parent: Fitted, swept: SweptAxis) -> SweptAxis:
     """A profile-less part that touches its parent nowhere, with each end near the parent
-    carried on, straight and at the end's size, into the parent's wall (paper §5.4: a
-    handle starts from its contact with the built body). A part that touches (a spout
-    leaving a kettle, a handle whose arms were seen) and parents that are not round are
-    left as they are."""
+    that heads towards it carried on, straight and at the end's size, into the parent's
+    wall (paper §5.4: a handle starts from its contact with the built body). A part that
+    touches (a spout leaving a kettle, a handle whose arms were seen), an end that heads
+    away (a teapot's spout ends within reach of the axis, and a bridge back from there
+    would fold the sweep on itself) and parents that are not round are left as they are."""
     if (
         parent.kind is not PartKind.CYLINDER
         or np.linalg.norm(parent.swept.centres[-1] - parent.swept.centres[0]) < 1e-12
@@ -77,6 +78,11 @@ def bridged_to(parent: Fitted, swept: SweptAxis) -> SweptAxis:
             continue
         e = centres[end]
         target = foot + away * r * BRIDGE_INSET
+        # Carried on only: a bridge that turns back on the part (a spout's open end,
+        # within reach of the axis, heads away from it) would fold the sweep on itself.
+        outward = tangents[end] if end == -1 else -tangents[0]
+        if float((target - e) @ outward) <= 0:
+            continue
         n = max(2, int(np.ceil(float(np.linalg.norm(e - target)) / step)))
         bridge = np.linspace(target, e, n + 1)[:-1] if end == 0 else np.linspace(e, target, n + 1)[1:]
         d = (e - target) if end == 0 else (target - e)
@@ -401,10 +407,12 @@ def fit_leg(
     a /= np.linalg.norm(a)
     e2 = k.project(pc[[0, -1]])
     ends = _straight_ends(body.mask)
-    if ends is None:
-        # Not a bar, but maybe a wide part centred on the parent's axis (a lamp's shade
-        # over its base, seen without its rim): it carries that axis on as a stem does.
-        ends = coaxial_ends(body.mask, e2) if options.coaxial_carry else None
+    if ends is None or _across(ends, e2):
+        # Not a bar along the axis, but maybe a part centred on the parent's axis (a
+        # lamp's shade over its base seen without its rim, a squat knob on a lid, whose
+        # longer side runs across): it carries that axis on as a stem does.
+        carried = coaxial_ends(body.mask, e2) if options.coaxial_carry else None
+        ends = ends if carried is None else carried
         if ends is None:
             return None
     # A part hanging from the far end face is seen past the parent's outline; one seen
@@ -532,6 +540,19 @@ def coaxial_ends(mask: np.ndarray, axis2: np.ndarray) -> np.ndarray | None:
 
 #: ... in this share of the slices along the line.
 COAXIAL_SLICES = 0.8
+
+
+#: A bar's image axis runs across its parent's when it is more than this many degrees
+#: off the parent's image axis.
+ACROSS_DEG = 45.0
+
+
+def _across(ends: np.ndarray, axis2: np.ndarray) -> bool:
+    """Whether the image axis between ``ends`` (2, 2) runs across the parent's image
+    axis ``axis2`` (2, 2) (:data:`ACROSS_DEG`)."""
+    u, v = ends[1] - ends[0], axis2[1] - axis2[0]
+    norm = float(np.linalg.norm(u) * np.linalg.norm(v))
+    return norm > 1e-12 and abs(float(u @ v)) < math.cos(math.radians(ACROSS_DEG)) * norm
 
 
 def _straight_ends(mask: np.ndarray) -> np.ndarray | None:

@@ -1,16 +1,19 @@
 """A kettle's handle and spout are hung from its body, not stood on an end face as
-legs (``attachments.fit_leg``): on generated teapots whose truth is known (the set
-``autosweep synth 30 --seed 7700 --families teapot``, used to develop the rules)."""
+legs (``attachments.fit_leg``), and its knob carries the body's axis on: on generated
+teapots whose truth is known (the set ``autosweep synth 30 --seed 7700 --families
+teapot``, used to develop the rules)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autosweep_cad.graph import load_graph
 from recognition.masks import read_masks
 from recognition.modeling import model_from_masks
+from recognition.modeling.stage import fit_parts
 from recognition.synth.engine import SynthConfig, write_scene
 
 SET = SynthConfig(count=30, seed=7700, size=256, families=("teapot",))
@@ -37,3 +40,25 @@ def test_kettle_parts_are_not_legs(tmp_path: Path, index: int) -> None:
     assert not [n for n in names if n.startswith("leg_")], names
     hung = [p for p in graph.parts if p.name.startswith("handle_")]
     assert hung and all(p.parent is not None for p in hung)
+
+
+def test_a_squat_knob_seen_without_its_top_carries_the_bodys_axis_on(tmp_path: Path) -> None:
+    # Its mask is wider than tall, so its longer side runs across the body's axis; lifted
+    # as a handle it came out a curved tube longer than the body (404 mm against 249).
+    # Centred on the body's image axis, it is carried on along it as a stem is.
+    write_scene(SET, 20, tmp_path)
+    d = tmp_path / "scene_000020"
+    truth = load_graph(d / "parts.json")
+    fit = fit_parts(read_masks(d / "masks"), focal_px=truth.camera.fx)
+    (knob,) = [f for f in fit.fitted if f.body.name == "cylinder_body_2"]
+    parent = {f.body.name: f for f in fit.fitted}[knob.parent]
+    assert knob.profile is None and knob.straight
+
+    def axis(f):
+        c = f.swept.centres
+        return c[-1] - c[0]
+
+    a, b = axis(knob), axis(parent)
+    cos = abs(float(a @ b)) / float(np.linalg.norm(a) * np.linalg.norm(b))
+    assert cos >= np.cos(np.radians(2.0))
+    assert np.linalg.norm(a) <= 0.25 * np.linalg.norm(b)

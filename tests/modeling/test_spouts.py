@@ -14,7 +14,7 @@ from autosweep_cad.graph import PartKind, load_graph
 from autosweep_cad.graph.camera import Intrinsics
 from recognition.masks import read_masks
 from recognition.modeling import attachments, model_from_masks
-from recognition.modeling.attachments import leaves_parent, tapered_plane
+from recognition.modeling.attachments import BRIDGE_INSET, BRIDGE_REACH, bridged_to, leaves_parent, tapered_plane
 from recognition.modeling.axis import resample
 from recognition.modeling.fitted import Fitted, tube_mesh
 from recognition.modeling.sweep import SweptAxis
@@ -104,6 +104,46 @@ def test_a_blob_that_no_tapering_tube_explains_gets_no_reading():
     rows = np.arange(torn.shape[0])
     torn[rows % 16 < 5] = False  # every few rows gone: the widths jump up and down
     assert tapered_plane(_parent(), path2, torn, K) is None
+
+
+def _lifted(ab: list[tuple[float, float]]) -> SweptAxis:
+    """A sweep along the points ``ab`` (out from the parent's axis, up along it; mm) of
+    the plane through the axis that faces the camera."""
+    ref, _ = _frame()
+    curve = make_interp_spline(np.linspace(0.0, 1.0, len(ab)), np.array(ab, float), k=3)(np.linspace(0.0, 1.0, 60))
+    pts = BASE + np.outer(curve[:, 0], np.cross(ref, AXIS)) + np.outer(curve[:, 1], AXIS)
+    tang = np.gradient(pts, axis=0)
+    return SweptAxis(pts, tang / np.linalg.norm(tang, axis=1, keepdims=True), np.full(len(pts), 4.0))
+
+
+def _radial(p: np.ndarray) -> float:
+    """How far ``p`` lies from the parent's axis line."""
+    v = p - BASE
+    return float(np.linalg.norm(v - (v @ AXIS) * AXIS))
+
+
+def test_a_spout_seen_apart_from_its_body_is_carried_in_at_its_root_only():
+    # A teapot's spout whose mask stops short of the body: its root is carried into the
+    # wall, but its open end, also within reach of the axis, heads away from it; a bridge
+    # back from there once folded the sweep on itself (generated teapots: a path 3x its
+    # chord).
+    r = BASE_RADIUS
+    spout = _lifted([(1.15 * r, 45.0), (1.4 * r, 62.0), (1.6 * r, 82.0), (1.75 * r, 98.0)])
+    assert 1.75 * r < BRIDGE_REACH * r
+    out = bridged_to(_parent(100.0), spout)
+    assert len(out.centres) > len(spout.centres)
+    assert _radial(out.centres[0]) == pytest.approx(BRIDGE_INSET * r)
+    np.testing.assert_allclose(out.centres[-1], spout.centres[-1])
+    path = float(np.linalg.norm(np.diff(out.centres, axis=0), axis=1).sum())
+    assert path <= 1.1 * float(np.linalg.norm(out.centres[-1] - out.centres[0]))
+
+
+def test_a_handle_seen_apart_from_its_body_is_carried_in_at_both_ends():
+    r = BASE_RADIUS
+    handle = _lifted([(1.2 * r, 70.0), (1.8 * r, 74.0), (2.2 * r, 50.0), (1.8 * r, 24.0), (1.2 * r, 28.0)])
+    out = bridged_to(_parent(90.0), handle)
+    assert _radial(out.centres[0]) == pytest.approx(BRIDGE_INSET * r)
+    assert _radial(out.centres[-1]) == pytest.approx(BRIDGE_INSET * r)
 
 
 def _camera_normal(graph, part) -> np.ndarray:
