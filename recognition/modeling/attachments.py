@@ -6,6 +6,8 @@ its axis on, and the label gaps that say which parent a part touches.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
@@ -16,7 +18,7 @@ from autosweep_cad.graph.camera import Intrinsics
 from recognition.masks import Instance
 from recognition.modeling import axis as axis_mod
 from recognition.modeling.axis import pixel_axes
-from recognition.modeling.fitted import Fitted
+from recognition.modeling.fitted import FIT_FAILURES, Fitted
 from recognition.modeling.options import ModelingOptions
 from recognition.modeling.planes import PLANE_GRAZE_DEG, image_step, onto_plane, path_widths
 from recognition.modeling.profile_fit import (
@@ -335,12 +337,62 @@ def tapered_plane(parent: Fitted, path2: np.ndarray, mask: np.ndarray, k: Intrin
     return best
 
 
-def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
+#: A spout seen with its opening (:func:`opening_plane`): the turns (degrees) of the
+#: plane through the parent's axis tried ...
+OPENING_TURNS_DEG = tuple(range(-85, 86))
+#: ... and the most (degrees) by which the lifted spout's end may leave the opening's
+#: normal for the plane to be taken.
+OPENING_MAX_DEG = 15.0
+
+
+def opening_plane(
+    parent: Fitted, path2: np.ndarray, opening: tuple[np.ndarray, np.ndarray], k: Intrinsics
+) -> np.ndarray | None:
+    """The normal of the plane through the parent's axis in which a spout along
+    ``path2`` leaves its open end along that end's normal: of the two 3D circles its
+    ellipse allows (``opening``: their centres' image point and their normals, camera
+    frame, each facing the camera), the one nearer. None where no turn comes within
+    :data:`OPENING_MAX_DEG`.
+
+    A spout's opening, a small ellipse, fixes its circle's normal up to that pair but not
+    where the spout lies: swept from it on its own, the spout was often placed wrong in
+    depth and ran away from the camera instead of towards it. Lifted onto the plane
+    through its body's axis (its symmetry, as a handle's), it stays at the body's depth,
+    and the plane is the one whose lift ends along the opening's normal."""
+    frame = _axis_frame(parent)
+    if frame is None or len(path2) < 6:
+        return None
+    _, ref, side = frame
+    centre2, normals = opening
+    at_end = np.linalg.norm(path2[-1] - centre2) <= np.linalg.norm(path2[0] - centre2)
+    rays = k.ray(path2)
+    graze = math.sin(math.radians(PLANE_GRAZE_DEG)) * np.linalg.norm(rays, axis=1)
+    best, best_deg = None, OPENING_MAX_DEG
+    for deg in OPENING_TURNS_DEG:
+        n = _turned(ref, side, deg)
+        if np.any(np.abs(rays @ n) < graze):
+            continue
+        pts3 = onto_plane(path2, parent.swept.centres[0], n, k)
+        if np.any(pts3[:, 2] <= 0):
+            continue
+        out = pts3[-1] - pts3[-4] if at_end else pts3[0] - pts3[3]
+        out /= max(float(np.linalg.norm(out)), 1e-12)
+        off = min(math.degrees(math.acos(float(np.clip(out @ m, -1.0, 1.0)))) for m in normals)
+        if off < best_deg:
+            best, best_deg = n, off
+    return best
+
+
+def fit_handle(
+    body: Instance, parent: Fitted, k: Intrinsics, *, opening: tuple[np.ndarray, np.ndarray] | None = None
+) -> Fitted | None:
     """A profile-less body: its skeleton lifted onto a plane through the parent's axis
     (:func:`tapered_plane` for a part that leaves its parent, :func:`leaves_parent`; else,
     or where the widths tell nothing, :func:`handle_plane`), swept round, or square for a
     cuboid body mask (a bar handle, or the studio's "this handle is a cuboid"), its side
-    the mask's width."""
+    the mask's width. ``opening``: a spout's opening seen at its end (its ellipse's
+    centre and the two normals its circle may have), whose plane
+    (:func:`opening_plane`) is taken instead; None where it gives none."""
     pc = parent.swept.centres
     parent2 = k.project(pc)
     # Start the skeleton at its end nearest the parent's axis.
@@ -350,7 +402,11 @@ def fit_handle(body: Instance, parent: Fitted, k: Intrinsics) -> Fitted | None:
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
     # A part that leaves its parent (a spout) has no arc whose symmetry tells its plane:
     # its widths, those of a tapering tube, do.
-    plane_n = tapered_plane(parent, path2, body.mask, k) if leaves_parent(parent, path2, k) else None
+    plane_n = None if opening is None else opening_plane(parent, path2, opening, k)
+    if opening is not None and plane_n is None:
+        return None
+    if plane_n is None and leaves_parent(parent, path2, k):
+        plane_n = tapered_plane(parent, path2, body.mask, k)
     if plane_n is None:
         plane_n = handle_plane(body, parent, path2, k)
     pts3 = onto_plane(path2, pc[0], plane_n, k)
@@ -723,3 +779,55 @@ class Gaps:
         gaps = {name: float(dist[f.body.mask].min()) for name, f in fitted.items()}
         name = min(gaps, key=gaps.__getitem__)
         return name, gaps[name]
+
+
+def spouts_from_openings(
+    fitted: dict[str, Fitted],
+    profiles: Mapping[str, Instance],
+    unions: Mapping[str, np.ndarray],
+    k: Intrinsics,
+    height: int,
+) -> None:
+    """Curved round tubes swept from their own profile that leave a larger straight
+    round body they touch (a teapot's spout seen with its opening) hung from that body
+    instead, as spouts seen without their opening are (:func:`fit_handle`), in the plane
+    through its axis that their opening's normal gives (:func:`opening_plane`); where
+    none does, each keeps its own sweep. The body must be the larger: a tap's short base
+    has an axis too short to carry its long spout's plane."""
+    from scipy.ndimage import distance_transform_edt
+
+    from recognition.modeling.profile_fit import circle_candidates, fit_ellipse
+
+    for name, f in list(fitted.items()):
+        prof = profiles.get(f.profile_mask or "")
+        if f.straight or f.kind is not PartKind.CYLINDER or f.parent is not None or prof is None:
+            continue
+        gap = distance_transform_edt(~unions[name])
+        near = [
+            p
+            for n, p in fitted.items()
+            if n != name
+            and p.straight
+            and p.kind is PartKind.CYLINDER
+            and p.parent is None
+            and p.body.area > f.body.area
+            and float(gap[unions.get(n, p.body.mask)].min()) <= NEAR_SHARE * height
+        ]
+        if not near:
+            continue
+        parent = max(near, key=lambda p: p.body.area)
+        try:
+            ellipse = fit_ellipse(prof.mask, prof.source)
+            circles = circle_candidates(ellipse, k)
+            h = fit_handle(
+                replace(f.body, mask=unions[name]),
+                parent,
+                k,
+                opening=(np.asarray(ellipse.centre, float), np.array([c.normal for c in circles])),
+            )
+        except FIT_FAILURES:
+            continue
+        if h is not None and h.kind is PartKind.CYLINDER:
+            # Its own masks, as any part swept from a profile: the body's, and the opening's.
+            h.body, h.profile_mask = f.body, f.profile_mask
+            fitted[name] = h

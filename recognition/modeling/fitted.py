@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph import (
     PartKind,
 )
@@ -20,6 +21,12 @@ from recognition.modeling.profile_fit import (
     Rect3D,
 )
 from recognition.modeling.sweep import SweptAxis, section_points
+
+#: What fitting one part may raise on masks it cannot model: its own BadInputError (a
+#: degenerate ellipse or quadrilateral), and numpy's and scipy's errors on degenerate
+#: geometry (a singular system, residuals that are not finite). One part's failure costs
+#: that part, with a warning that names it, not the photo.
+FIT_FAILURES = (BadInputError, ValueError, ArithmeticError, IndexError)
 
 
 @dataclass

@@ -41,6 +41,11 @@ class ModelingOptions:
     and the end face it starts from, seen from above, does not widen the sections just
     behind it (:func:`recognition.modeling.sweep.sweep_axis`); off, each section is the
     body's own mask's run.
+    ``spout_openings``: a curved round tube swept from its own profile that leaves a
+    straight round body (a spout seen with its opening) is hung from that body in the
+    plane its opening's normal gives
+    (:func:`recognition.modeling.attachments.spouts_from_openings`); off, it keeps the
+    sweep from its profile.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
@@ -57,5 +62,6 @@ class ModelingOptions:
     recentre: bool = True
     plane_search: bool = True
     occlusion: bool = True
+    spout_openings: bool = True
     review: Callable[[Part], Part] | None = None
     bend_plane: tuple[float, float, float] | None = None

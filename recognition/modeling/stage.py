@@ -30,10 +30,17 @@ from autosweep_cad.graph import (
 from autosweep_cad.graph.camera import Intrinsics
 from recognition.masks import Instance, MaskSet
 from recognition.modeling.assembly import part_names, place_by_contact, to_graph
-from recognition.modeling.attachments import NEAR_SHARE, Gaps, fit_handle, fit_leg, legs_on_common_ground
+from recognition.modeling.attachments import (
+    NEAR_SHARE,
+    Gaps,
+    fit_handle,
+    fit_leg,
+    legs_on_common_ground,
+    spouts_from_openings,
+)
 from recognition.modeling.body import fit_body
 from recognition.modeling.fit_cache import FitCache
-from recognition.modeling.fitted import Fitted
+from recognition.modeling.fitted import FIT_FAILURES, Fitted
 from recognition.modeling.focal import FOV_RANGE_DEG, estimate_focal
 from recognition.modeling.labelling import label_instances
 from recognition.modeling.options import ModelingOptions
@@ -58,12 +65,6 @@ DEFAULT_SIZE_MM = 100.0
 #: Masks are fitted at this resolution (long side, pixels) at most; the 3D result is the
 #: same at any resolution, and a 1000-px mask costs 4x a 500-px one for no better fit.
 WORK_PX = 512
-
-#: What fitting one part may raise on masks it cannot model: its own BadInputError (a
-#: degenerate ellipse or quadrilateral), and numpy's and scipy's errors on degenerate
-#: geometry (a singular system, residuals that are not finite). One part's failure costs
-#: that part, with a warning that names it, not the photo.
-FIT_FAILURES = (BadInputError, ValueError, ArithmeticError, IndexError)
 
 
 def _failure(err: Exception) -> str:
@@ -141,6 +142,8 @@ def fit_all(
             fitted[body.name].profile_mask = prof.name
         except FIT_FAILURES as err:  # a degenerate profile: model the body without it
             warnings.append(f"{_failure(err)}; {body.name} modeled as a profile-less part")
+    if options.spout_openings:
+        spouts_from_openings(fitted, {p.name: p for p in masks.profiles}, unions, k, masks.height)
     _fit_profileless(masks, labels, k, warnings, curved, options, fitted)
     legs_on_common_ground(fitted, k)
     for name, f in fitted.items():

@@ -5,6 +5,8 @@ teapot``, used to develop the rules)."""
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,3 +64,25 @@ def test_a_squat_knob_seen_without_its_top_carries_the_bodys_axis_on(tmp_path: P
     cos = abs(float(a @ b)) / float(np.linalg.norm(a) * np.linalg.norm(b))
     assert cos >= np.cos(np.radians(2.0))
     assert np.linalg.norm(a) <= 0.25 * np.linalg.norm(b)
+
+
+def _camera_normal(graph, part) -> np.ndarray:
+    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
+
+
+@pytest.mark.parametrize("index", [11, 12])
+def test_a_spout_seen_with_its_opening_hangs_from_its_body_in_its_true_plane(tmp_path: Path, index: int) -> None:
+    # Swept from its opening alone, these spouts' planes were 43 and 65 degrees off and
+    # they stood apart from the body; hung from it, in the plane whose lift ends along
+    # the opening's normal, both are within a few degrees.
+    write_scene(SET, index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
+    truth = load_graph(d / "parts.json")
+    meta = json.loads((d / "scene.json").read_text())
+    truth_of = {Path(i["file"]).stem: i["part"] for i in meta["instances"] if i.get("file")}
+    res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
+    (spout,) = [p for p in res.graph.parts if [truth_of[m] for m in res.sources[p.name]] == ["spout_0"] * 2]
+    assert spout.parent is not None
+    n, t = _camera_normal(res.graph, spout), _camera_normal(truth, truth.part("spout_0"))
+    cos = abs(float(n @ t)) / float(np.linalg.norm(n) * np.linalg.norm(t))
+    assert math.degrees(math.acos(min(1.0, cos))) <= 8.0
