@@ -462,7 +462,7 @@ def fit_leg(
         return None
     a /= np.linalg.norm(a)
     e2 = k.project(pc[[0, -1]])
-    ends = _straight_ends(body.mask)
+    ends = _straight_ends(body.mask, BOX_LEG_FILL if parent.kind is PartKind.CUBOID else STRAIGHT_FILL)
     if ends is None or _across(ends, e2):
         # Not a bar along the axis, but maybe a part centred on the parent's axis (a
         # lamp's shade over its base seen without its rim, a squat knob on a lid, whose
@@ -564,6 +564,13 @@ STRAIGHT_FILL = 0.65
 
 #: ... and that box is at least this many times longer than wide.
 STRAIGHT_ELONGATION = 2.0
+#: A box's profile-less parts (a table's legs) need fill only this share of that box:
+#: a leg seen obliquely, or cut where the top's edge hides it, fills its box less, and a
+#: box has no curved handle or spout for the fill to keep out, as a round body has. (On
+#: generated tables, seed 7008: 0.4-0.5 gave the same six legs stood on the top instead
+#: of lifted as handles, 0.55 four; 0.55 for every parent also turned mugs' handles and
+#: teapots' spouts into legs.)
+BOX_LEG_FILL = 0.5
 
 
 def coaxial_ends(mask: np.ndarray, axis2: np.ndarray) -> np.ndarray | None:
@@ -611,7 +618,7 @@ def _across(ends: np.ndarray, axis2: np.ndarray) -> bool:
     return norm > 1e-12 and abs(float(u @ v)) < math.cos(math.radians(ACROSS_DEG)) * norm
 
 
-def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
+def _straight_ends(mask: np.ndarray, fill: float = STRAIGHT_FILL) -> np.ndarray | None:
     """The two ends (2, 2) of a straight bar's image axis, or None if the mask is no bar.
 
     The principal axis of the pixels, not the skeleton: a rectangle's pruned skeleton
@@ -622,7 +629,7 @@ def _straight_ends(mask: np.ndarray) -> np.ndarray | None:
     pts, c, vt = axes
     along, across = (pts - c) @ vt[0], (pts - c) @ vt[1]
     length, width = np.ptp(along) + 1.0, np.ptp(across) + 1.0
-    if length < STRAIGHT_ELONGATION * width or len(pts) < STRAIGHT_FILL * length * width:
+    if length < STRAIGHT_ELONGATION * width or len(pts) < fill * length * width:
         return None
     return np.array([c + along.min() * vt[0], c + along.max() * vt[0]])
 

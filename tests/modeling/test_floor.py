@@ -201,3 +201,28 @@ def test_a_fitted_tables_script_shows_the_floor_and_builds(tmp_path):
     assert sorted(got) == sorted(want)
     for name, v in want.items():
         assert got[name] == pytest.approx(v, rel=VOLUME_REL), name
+
+
+@pytest.mark.parametrize("index", [14, 24])
+def test_a_leg_that_fills_its_box_less_still_stands_on_the_top(tmp_path, index):
+    # Generated tables of the set the fill was chosen on (seed 7008): one leg's mask,
+    # seen obliquely or cut by the top's edge, fills under 0.65 of its box; it was lifted
+    # as a handle, a curved tube beside the table (3D error 9.4% and 8.5%, now 1.4% and
+    # 1.3%). A box's parts need only fill half of it; each leg stands within 10 degrees
+    # of the true legs' direction.
+    from autosweep_cad.graph import load_graph
+    from recognition.masks import read_masks
+    from recognition.modeling.stage import model_from_masks
+    from recognition.synth.engine import SynthConfig, write_scene
+
+    write_scene(SynthConfig(count=30, seed=7008, size=256, families=("table",)), index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
+    truth = load_graph(d / "parts.json")
+    graph = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx).graph
+    legs = tuple(p.name for p in graph.parts if p.name.startswith("leg_"))
+    assert [p.name for p in graph.parts if p.name.startswith("handle_")] == []
+    assert len(legs) == 3
+    true_dir = _camera_directions(truth)["leg_0"]
+    dirs = _camera_directions(graph)
+    off = [math.degrees(math.acos(min(1.0, abs(float(dirs[n] @ true_dir))))) for n in legs]
+    assert max(off) < 10.0
