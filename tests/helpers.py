@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from autosweep_cad.graph import (
     Circle,
     CurveKind,
@@ -132,3 +134,15 @@ def bench_module(name: str):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def camera_normal(graph: PartGraph, part: Part) -> np.ndarray:
+    """A part's trajectory-plane normal in the camera frame of ``graph``'s photo."""
+    assert graph.camera is not None
+    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
+
+
+def angle_deg(u: np.ndarray, v: np.ndarray) -> float:
+    """The angle (degrees, 0-90) between two lines or plane normals, whichever way each points."""
+    cos = abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v))
+    return math.degrees(math.acos(min(1.0, cos)))

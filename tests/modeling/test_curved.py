@@ -17,6 +17,7 @@ from recognition.modeling.fitted import Fitted, tube_mesh
 from recognition.modeling.planes import constant_section_plane
 from recognition.modeling.sweep import SweptAxis
 from recognition.synth.engine import SynthConfig, write_scene
+from tests.helpers import angle_deg, camera_normal
 
 K = Intrinsics.square(300.0, 256, 256)
 DEPTH = 330.0
@@ -58,11 +59,6 @@ def _depth_at_start(n_e1_e2) -> float:
     )
 
 
-def _angle(u: np.ndarray, v: np.ndarray) -> float:
-    cos = abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v))
-    return math.degrees(math.acos(min(1.0, cos)))
-
-
 @pytest.mark.parametrize(("tilt", "turn"), [(0.0, 0.0), (35.0, 20.0), (50.0, 110.0)])
 def test_a_pipes_widths_give_its_plane(tilt, turn):
     # A pipe of constant radius: the nearer parts are seen wider, and on a plane the
@@ -72,7 +68,7 @@ def test_a_pipes_widths_give_its_plane(tilt, turn):
     plane = _plane(tilt, turn)
     mask, path2 = _tube(plane, 14.0, np.ones(60))
     n = constant_section_plane(path2, mask, K, np.eye(3))
-    assert n is not None and _angle(n, plane[0]) <= 12.0
+    assert n is not None and angle_deg(n, plane[0]) <= 12.0
     # Its own profile's width at the start agrees with the reading.
     seen = 2.0 * K.f * 14.0 / _depth_at_start(plane)
     assert constant_section_plane(path2, mask, K, np.eye(3), start_width=seen) is not None
@@ -87,10 +83,6 @@ def test_a_profile_of_the_wrong_size_refuses_the_constant_reading():
     mask, path2 = _tube(plane, 16.0, scales)
     seen = 2.0 * K.f * 16.0 * scales[0] / _depth_at_start(plane)
     assert constant_section_plane(path2, mask, K, np.eye(3), start_width=seen) is None
-
-
-def _camera_normal(graph, part) -> np.ndarray:
-    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
 
 
 @pytest.mark.parametrize("seed", [0, 9])
@@ -110,7 +102,7 @@ def test_a_bent_pipe_seen_from_the_side_lies_in_its_true_plane(tmp_path: Path, s
     assert [i.cls.value for i in masks.instances] == ["cylinder_body"]
     graph = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier()).graph
     (part,) = graph.parts
-    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(graph, part)) <= 10.0
+    assert angle_deg(camera_normal(truth, truth.parts[0]), camera_normal(graph, part)) <= 10.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(graph, pts, np.random.default_rng(0)) <= 0.015
@@ -137,8 +129,8 @@ def test_a_small_end_face_is_placed_by_the_body_leaving_it(tilt, turn):
         quad = K.project(corners) + rng.normal(0.0, 0.3, (4, 2))
         rect = rectangle_along(quad, K, leaving[1] - leaving[0])
         assert rect is not None and abs(float(rect.u @ rect.v)) < 1e-9
-        along.append(_angle(rect.normal, n))
-        vanishing.append(_angle(rectangle_from_quad(quad, K).normal, n))
+        along.append(angle_deg(rect.normal, n))
+        vanishing.append(angle_deg(rectangle_from_quad(quad, K).normal, n))
     assert np.median(along) <= 6.0
     assert np.median(vanishing) >= 20.0
 
@@ -187,7 +179,7 @@ def test_a_bent_bar_seen_from_the_side_shows_no_end_face(tmp_path: Path, seed, i
     assert not masks.profiles
     graph = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier()).graph
     (part,) = graph.parts
-    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(graph, part)) <= 10.0
+    assert angle_deg(camera_normal(truth, truth.parts[0]), camera_normal(graph, part)) <= 10.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(graph, pts, np.random.default_rng(0)) <= most
@@ -211,7 +203,7 @@ def test_a_bent_bar_from_its_face_bends_where_its_far_end_hides(tmp_path: Path, 
     res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier())
     assert masks.profiles and not any("profile-less" in w for w in res.warnings)  # swept from its face
     (part,) = res.graph.parts
-    assert _angle(_camera_normal(truth, truth.parts[0]), _camera_normal(res.graph, part)) <= 10.0
+    assert angle_deg(camera_normal(truth, truth.parts[0]), camera_normal(res.graph, part)) <= 10.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= 0.02
@@ -240,13 +232,13 @@ def test_a_given_bend_plane_is_the_one_the_body_lies_in(tmp_path: Path, family, 
     assert truth.camera is not None
     masks = read_masks(d / "masks")
     assert bool(masks.profiles) == from_face
-    n = _camera_normal(truth, truth.parts[0])
+    n = camera_normal(truth, truth.parts[0])
     options = ModelingOptions(bend_plane=(float(n[0]), float(n[1]), float(n[2])))
     res = model_from_masks(masks, focal_px=truth.camera.fx, classifier=trajectory_classifier(), options=options)
     if from_face:  # swept from the face, not refused and modeled without it
         assert not any("profile-less" in w for w in res.warnings)
     (part,) = res.graph.parts
-    assert _angle(n, _camera_normal(res.graph, part)) <= 1.0
+    assert angle_deg(n, camera_normal(res.graph, part)) <= 1.0
     gt = np.load(d / "gt.npz")
     pts = surface_samples(gt["vertices"].astype(float), gt["faces"], 4000, np.random.default_rng(0))
     assert chamfer_error(res.graph, pts, np.random.default_rng(0)) <= 0.015

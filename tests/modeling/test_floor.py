@@ -17,6 +17,7 @@ from recognition.masks import Instance, MaskClass
 from recognition.modeling.fitted import Fitted
 from recognition.modeling.relations import FLOOR_SHARE, PARALLEL_DEG, legs_relations
 from recognition.modeling.sweep import SweptAxis
+from tests.helpers import angle_deg
 
 #: How close a fit's directions and feet must come after the adjustment: float noise.
 EXACT = 1e-9
@@ -224,5 +225,4 @@ def test_a_leg_that_fills_its_box_less_still_stands_on_the_top(tmp_path, index):
     assert len(legs) == 3
     true_dir = _camera_directions(truth)["leg_0"]
     dirs = _camera_directions(graph)
-    off = [math.degrees(math.acos(min(1.0, abs(float(dirs[n] @ true_dir))))) for n in legs]
-    assert max(off) < 10.0
+    assert max(angle_deg(dirs[n], true_dir) for n in legs) < 10.0

@@ -15,7 +15,7 @@ from recognition.masks import read_masks
 from recognition.modeling import model_from_masks
 from recognition.modeling.attachments import apex_asymmetry
 from recognition.synth.engine import SynthConfig, write_scene
-from tests.helpers import bench_module
+from tests.helpers import angle_deg, bench_module, camera_normal
 
 BENCH = bench_module("bench_handles")
 
@@ -32,16 +32,6 @@ def _mug(tmp_path: Path, seed: int):
     return truth, model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx).graph
 
 
-def _normal(graph, part) -> np.ndarray:
-    """A part's trajectory-plane normal in the camera frame."""
-    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
-
-
-def _angle(n1: np.ndarray, n2: np.ndarray) -> float:
-    cos = abs(float(n1 @ n2)) / float(np.linalg.norm(n1) * np.linalg.norm(n2))
-    return math.degrees(math.acos(min(1.0, cos)))
-
-
 def _facing_off(truth) -> float:
     """Degrees between the true handle's plane and the plane through the body's axis that
     faces the camera (the previous rule's plane for a handle not seen in front)."""
@@ -50,7 +40,7 @@ def _facing_off(truth) -> float:
     b = world_to_camera(np.array(body.trajectory.points)[[0, -1]], truth.camera.world_from_camera)
     a = (b[1] - b[0]) / np.linalg.norm(b[1] - b[0])
     to_cam = -b[0] - (-b[0] @ a) * a
-    return _angle(_normal(truth, handle), to_cam)
+    return angle_deg(camera_normal(truth, handle), to_cam)
 
 
 def _plane_and_gaps(truth, graph) -> tuple[float, list[float]]:
@@ -58,7 +48,7 @@ def _plane_and_gaps(truth, graph) -> tuple[float, list[float]]:
     body's axis in body radii, nearer first."""
     (true_handle,) = [p for p in truth.parts if p.parent is not None]
     (handle,) = [p for p in graph.parts if p.name.startswith("handle_")]
-    return _angle(_normal(truth, true_handle), _normal(graph, handle)), BENCH.attachment_gaps(graph)
+    return angle_deg(camera_normal(truth, true_handle), camera_normal(graph, handle)), BENCH.attachment_gaps(graph)
 
 
 @pytest.mark.parametrize(
@@ -144,7 +134,7 @@ def test_a_cuboid_handle_mask_is_swept_square_and_builds(tmp_path):
     side = bar.profile.width * bar.scales[len(bar.scales) // 2]
     diameter = 2 * ring.profile.radius * ring.scales[len(ring.scales) // 2]
     assert 0.7 <= side / diameter <= 1.05
-    assert _angle(_normal(graph, bar), _normal(round_graph, ring)) < 1.0
+    assert angle_deg(camera_normal(graph, bar), camera_normal(round_graph, ring)) < 1.0
     assert BENCH.attachment_gaps(graph)[0] <= 1.1
     model = build_model(graph)
     assert [bp.name for bp in model.parts] == list(graph.names) and all(bp.solid.is_valid for bp in model.parts)

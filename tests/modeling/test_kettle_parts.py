@@ -6,7 +6,6 @@ teapot``, used to develop the rules)."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ from recognition.masks import read_masks
 from recognition.modeling import model_from_masks
 from recognition.modeling.stage import fit_parts
 from recognition.synth.engine import SynthConfig, write_scene
+from tests.helpers import angle_deg, camera_normal
 
 SET = SynthConfig(count=30, seed=7700, size=256, families=("teapot",))
 
@@ -61,13 +61,8 @@ def test_a_squat_knob_seen_without_its_top_carries_the_bodys_axis_on(tmp_path: P
         return c[-1] - c[0]
 
     a, b = axis(knob), axis(parent)
-    cos = abs(float(a @ b)) / float(np.linalg.norm(a) * np.linalg.norm(b))
-    assert cos >= np.cos(np.radians(2.0))
+    assert angle_deg(a, b) <= 2.0
     assert np.linalg.norm(a) <= 0.25 * np.linalg.norm(b)
-
-
-def _camera_normal(graph, part) -> np.ndarray:
-    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
 
 
 @pytest.mark.parametrize("index", [11, 12])
@@ -83,6 +78,4 @@ def test_a_spout_seen_with_its_opening_hangs_from_its_body_in_its_true_plane(tmp
     res = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx)
     (spout,) = [p for p in res.graph.parts if [truth_of[m] for m in res.sources[p.name]] == ["spout_0"] * 2]
     assert spout.parent is not None
-    n, t = _camera_normal(res.graph, spout), _camera_normal(truth, truth.part("spout_0"))
-    cos = abs(float(n @ t)) / float(np.linalg.norm(n) * np.linalg.norm(t))
-    assert math.degrees(math.acos(min(1.0, cos))) <= 8.0
+    assert angle_deg(camera_normal(res.graph, spout), camera_normal(truth, truth.part("spout_0"))) <= 8.0

@@ -594,18 +594,15 @@ def test_a_handle_in_front_of_its_mug_lies_in_its_true_plane(tmp_path, seed):
     # is measured across it (the body wider, nearer the truth: 3D error 3.2% -> 1.7%);
     # it was under 15 against the narrower body.
     from autosweep_cad.graph.camera import world_to_camera
+    from tests.helpers import angle_deg, camera_normal
 
     d = _scene(tmp_path, "mug", seed)
     truth = load_graph(d / "parts.json")
     graph = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx).graph
 
-    def camera_normal(g, part):
-        return np.asarray(g.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
-
     (true_handle,) = [p for p in truth.parts if p.parent is not None]
     (handle,) = [p for p in graph.parts if p.name.startswith("handle_")]
-    cos = abs(float(camera_normal(truth, true_handle) @ camera_normal(graph, handle)))
-    assert math.degrees(math.acos(min(1.0, cos))) <= 20.0
+    assert angle_deg(camera_normal(truth, true_handle), camera_normal(graph, handle)) <= 20.0
     body = graph.part(handle.parent)
     ends = world_to_camera(np.array(handle.trajectory.points)[[0, -1]], np.eye(4))
     (b0, b1) = np.array(body.trajectory.points)[[0, -1]]

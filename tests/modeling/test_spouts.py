@@ -20,6 +20,7 @@ from recognition.modeling.fitted import Fitted, tube_mesh
 from recognition.modeling.sweep import SweptAxis
 from recognition.raster import rasterize
 from recognition.synth.engine import SynthConfig, write_scene
+from tests.helpers import angle_deg, camera_normal
 
 K = Intrinsics.square(300.0, 256, 256)
 #: The parent's axis starts here (camera frame, mm) and rises along AXIS (image up, and
@@ -66,11 +67,6 @@ def _part(turn_deg: float, ab: list[tuple[float, float]], radius: float, end_sca
     return rasterize(v, f, K).hit, K.project(pts), n
 
 
-def _angle(u: np.ndarray, v: np.ndarray) -> float:
-    cos = abs(float(u @ v)) / float(np.linalg.norm(u) * np.linalg.norm(v))
-    return math.degrees(math.acos(min(1.0, cos)))
-
-
 #: A tap's spout (as ``recognition.synth.families.spout`` draws it): up from the body's
 #: axis, over and down.
 SPOUT = [(0.0, 0.0), (0.0, 55.0), (10.0, 90.0), (38.0, 100.0), (70.0, 80.0)]
@@ -87,7 +83,7 @@ def test_a_spouts_widths_give_its_plane(turn):
     parent = _parent()
     assert leaves_parent(parent, path2, K)
     n = tapered_plane(parent, path2, mask, K)
-    assert n is not None and _angle(n, n_true) <= 10.0
+    assert n is not None and angle_deg(n, n_true) <= 10.0
 
 
 def test_a_handle_does_not_leave_its_parent():
@@ -146,10 +142,6 @@ def test_a_handle_seen_apart_from_its_body_is_carried_in_at_both_ends():
     assert _radial(out.centres[-1]) == pytest.approx(BRIDGE_INSET * r)
 
 
-def _camera_normal(graph, part) -> np.ndarray:
-    return np.asarray(graph.camera.world_from_camera)[:3, :3].T @ np.asarray(part.trajectory.plane.normal)
-
-
 @pytest.mark.parametrize("seed", [1, 2, 5])
 def test_a_generated_taps_spout_lies_in_its_true_plane(tmp_path: Path, seed, monkeypatch):
     # Clutter-free generated taps, the focal length given: the spout is seen to leave the
@@ -169,4 +161,4 @@ def test_a_generated_taps_spout_lies_in_its_true_plane(tmp_path: Path, seed, mon
     (true_spout,) = [p for p in truth.parts if p.parent is not None]
     (spout,) = [p for p in graph.parts if p.parent is not None]
     assert seen == [True]
-    assert _angle(_camera_normal(truth, true_spout), _camera_normal(graph, spout)) <= 8.0
+    assert angle_deg(camera_normal(truth, true_spout), camera_normal(graph, spout)) <= 8.0
