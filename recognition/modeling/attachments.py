@@ -400,15 +400,16 @@ def fit_handle(
     if len(path2) < 4:
         return None
     path2 = axis_mod.smooth_polyline(axis_mod.resample(path2, 40), 2.0)
-    # A part that leaves its parent (a spout) has no arc whose symmetry tells its plane:
-    # its widths, those of a tapering tube, do.
-    plane_n = None if opening is None else opening_plane(parent, path2, opening, k)
-    if opening is not None and plane_n is None:
-        return None
-    if plane_n is None and leaves_parent(parent, path2, k):
-        plane_n = tapered_plane(parent, path2, body.mask, k)
-    if plane_n is None:
-        plane_n = handle_plane(body, parent, path2, k)
+    if opening is not None:
+        plane_n = opening_plane(parent, path2, opening, k)
+        if plane_n is None:
+            return None
+    else:
+        # A part that leaves its parent (a spout) has no arc whose symmetry tells its
+        # plane: its widths, those of a tapering tube, do.
+        plane_n = tapered_plane(parent, path2, body.mask, k) if leaves_parent(parent, path2, k) else None
+        if plane_n is None:
+            plane_n = handle_plane(body, parent, path2, k)
     pts3 = onto_plane(path2, pc[0], plane_n, k)
     # Radius: half the mask width at the middle of the path, as a circle at that depth.
     mid = len(path2) // 2
@@ -834,7 +835,7 @@ def spouts_from_openings(
             )
         except FIT_FAILURES:
             continue
-        if h is not None and h.kind is PartKind.CYLINDER:
+        if h is not None:  # round, as its body mask is
             # Its own masks, as any part swept from a profile: the body's, and the opening's.
             h.body, h.profile_mask = f.body, f.profile_mask
             fitted[name] = h
