@@ -331,6 +331,32 @@ def _frame_runs(mask, occluders, hidden_ends: bool, cap, c2, across):
     return neg, pos, seen_neg, seen_pos
 
 
+def _chords(cap, c2, across, mask, occluders) -> np.ndarray:
+    """Which frames' runs across the axis are the end face ``cap``'s chord
+    (:func:`_off_cap`), the other parts' pixels ``occluders`` counted as the body's."""
+    neg, pos = mask_runs(mask if occluders is None else mask | occluders, c2, across)
+    off, _ = _off_cap(cap, c2, across, neg, pos)
+    return np.isfinite(neg) & ~np.isfinite(off)
+
+
+def _behind_cap(sizes, cap, mask, occluders, k, pts, tang, ref, half, c2, across, d2n) -> np.ndarray:
+    """``sizes`` with the frames behind the end face ``cap`` sized, for a sweep in which no
+    other frame was measured: a cup seen from above whose rim hides all but a crescent
+    of its side. Filled in, they would all keep the profile's size, so a cup narrowing
+    downwards came out a short cylinder; each takes the largest section that stays
+    inside the mask instead, which is the crescent's outline below the rim
+    (:func:`_inscribed`). Taken also where other frames are measured, it moved sizes that
+    were right: a benchmark teapot went from 1.55% to 2.58% (docs/modeling.md)."""
+    behind = (d2n >= 1e-9) & _chords(cap, c2, across, mask, occluders)
+    behind[0] = False
+    out = sizes.copy()
+    if behind.any():
+        seen = mask if occluders is None else mask | occluders
+        guess = np.full(int(behind.sum()), float(sizes[0]))
+        out[behind] = _inscribed(seen, k, pts[behind], tang[behind], ref, half, guess)
+    return out
+
+
 def _filled(sizes: np.ndarray, size0: float) -> np.ndarray:
     """Frames not measured take their size between the nearest measured ones (all of
     them ``size0`` with fewer than two)."""
@@ -439,6 +465,8 @@ def sweep_axis(
     good = (d2n >= 1e-9) & np.isfinite(size)
     good[0] = False
     sizes[good] = size[good]
+    if cap is not None and good.sum() < 2:
+        sizes = _behind_cap(sizes, cap, mask, occluders, k, pts, tang, ref, half, c2, across, d2n)
     sizes = _filled(sizes, size0)
     if hold_end:
         held = _hold_end(pts, tang, c2, sizes, k, ref, half)

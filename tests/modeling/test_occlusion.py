@@ -102,3 +102,28 @@ def test_a_cup_seen_from_above_narrows_behind_its_rim(tmp_path, seed):
     (iou_off, err_off), (iou_on, err_on) = _scores(tmp_path, "cup", seed).values()
     assert iou_on > iou_off + 0.01
     assert err_on < 0.85 * err_off
+
+
+def _depth_and_taper(part) -> tuple[float, float]:
+    """A straight round part's length over its wider end's radius, and its narrower end's
+    radius over its wider one's."""
+    pts = np.asarray(part.trajectory.points)
+    ends = part.profile.radius * np.array([part.scales[0], part.scales[-1]])
+    return float(np.linalg.norm(pts[-1] - pts[0]) / ends.max()), float(ends.min() / ends.max())
+
+
+@pytest.mark.parametrize("index", [10, 37])
+def test_a_cup_whose_rim_hides_all_but_a_crescent_tapers_into_it(tmp_path, index):
+    """Generated cups (seed 7012) seen so steeply from above that every section below the
+    rim is behind the top face: none could be measured, so all kept the rim's size, and
+    the cup came out a short cylinder (depth 0.36 and 0.21 rim radii, against 0.93 and
+    0.66). Each such section takes the largest size that stays inside the mask: the cup
+    narrows and reaches at least two thirds of its depth."""
+    write_scene(SynthConfig(count=40, seed=7012, size=256, families=("cup",)), index, tmp_path)
+    d = tmp_path / f"scene_{index:06d}"
+    truth = load_graph(d / "parts.json")
+    graph = model_from_masks(read_masks(d / "masks"), focal_px=truth.camera.fx).graph
+    depth, taper = _depth_and_taper(graph.parts[0])
+    true_depth, true_taper = _depth_and_taper(truth.parts[0])
+    assert taper < 0.9 and abs(taper - true_taper) < 0.15
+    assert depth > 0.6 * true_depth
