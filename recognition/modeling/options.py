@@ -46,6 +46,9 @@ class ModelingOptions:
     plane its opening's normal gives
     (:func:`recognition.modeling.attachments.spouts_from_openings`); off, it keeps the
     sweep from its profile.
+    ``side_tilt``: a straight round body seen from the side is tilted out of the plane
+    facing the camera by as much as its round ends' arcs show
+    (:func:`recognition.modeling.side_view.fit_side_view`); off, it lies in that plane.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
@@ -63,5 +66,6 @@ class ModelingOptions:
     plane_search: bool = True
     occlusion: bool = True
     spout_openings: bool = True
+    side_tilt: bool = True
     review: Callable[[Part], Part] | None = None
     bend_plane: tuple[float, float, float] | None = None

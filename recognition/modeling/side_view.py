@@ -64,10 +64,12 @@ def fit_side_view(
     ray_c = k.ray(centre2[None])[0]
     plane_n = -ray_c / np.linalg.norm(ray_c)
     anchor = ray_c * REFERENCE_DEPTH
-    pts3 = onto_plane(path2, anchor, plane_n, k)
     straight = squat or axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
     if straight and square:
         return None
+    if straight and not square and options.side_tilt:
+        plane_n = _tilted_plane(body.mask, path2, k, anchor, plane_n)
+    pts3 = onto_plane(path2, anchor, plane_n, k)
     if straight:
         pts3 = pts3[[0, -1]]
     r0 = 0.5 * width_px * REFERENCE_DEPTH / k.f
@@ -104,6 +106,149 @@ def fit_side_view(
     sizes[0] = 1.0
     rect = Rect3D.square_across(swept.centres[0], swept.tangents[0], plane_n, 2 * r0 * float(swept.sizes[1]))
     return Fitted(body, PartKind.CUBOID, SweptAxis(swept.centres, swept.tangents, sizes), plane_n, False, rect)
+
+
+#: A side view's axis is tilted out of the plane facing the camera by at most this many
+#: degrees, in steps of TILT_STEP_DEG ...
+TILT_MAX_DEG = 40.0
+TILT_STEP_DEG = 2.0
+#: ... from the ends whose width across the axis is at least this many pixels (a thinner
+#: end's arc is a pixel or two deep whatever the tilt) and this share of the wider end's
+#: (a bottle's neck is not its base).
+TILT_MIN_WIDTH_PX = 16.0
+TILT_END_SHARE = 0.85
+#: The tilt is kept only where its arcs fit at most this share of the untilted one's
+#: error, and to within this many pixels (root mean square).
+TILT_MIN_GAIN = 0.5
+TILT_MAX_RMS_PX = 1.5
+
+
+def _tilted_plane(
+    mask: np.ndarray, path2: np.ndarray, k: Intrinsics, anchor: np.ndarray, facing: np.ndarray
+) -> np.ndarray:
+    """The plane (its normal) that a straight side view's axis is lifted onto: the one
+    through the image axis whose tilt out of the plane facing the camera (``facing``)
+    makes the body's round ends project as the mask's end arcs.
+
+    A round end seen edge-on is a straight cut across the axis; tilted by t, it is half
+    an ellipse whose depth grows as sin t (seen from the ray to that end, so under
+    perspective each end differs). The end's outline across the axis is compared with the
+    projection of a circle as wide as the mask there, on the tilted axis, at every tilt.
+    The arcs do not tell which end comes nearer (both bulge outwards); that is taken from
+    how objects are photographed, from above: a standing body's (an axis within 45
+    degrees of the image's vertical) lower end is the farther, a lying one's upper end.
+    Returns ``facing`` when no end is wide enough or no tilt fits clearly better."""
+    a2 = path2[-1] - path2[0]
+    if float(np.linalg.norm(a2)) < 1e-9:
+        return facing
+    a2 = a2 / float(np.linalg.norm(a2))
+    n2 = np.array([-a2[1], a2[0]])
+    mid = 0.5 * (path2[0] + path2[-1])
+    ys, xs = np.nonzero(mask)
+    pix = np.column_stack([xs, ys]) + 0.5
+    ends = _round_ends(mask, pix, path2, a2, n2)
+    if not ends:
+        return facing
+    measured = [_end_outline(pix, tip, d, n2, 0.5 * w) for tip, d, w in ends]
+    ray = -facing / np.linalg.norm(facing)  # into the scene
+    on = onto_plane(np.array([mid, mid + a2]), anchor, facing, k)
+    u3 = on[1] - on[0]  # towards +a2, in the plane facing the camera
+    u3 /= np.linalg.norm(u3)
+    side3 = np.cross(u3, ray)
+    standing = abs(a2[1]) >= np.cos(np.radians(45.0))
+    # +tilt takes the +a2 end away from the camera; a2 points down the image when a2[1] > 0.
+    sign = 1.0 if (a2[1] > 0) == standing else -1.0
+
+    def error(tilt_deg: float) -> float:
+        t = np.radians(tilt_deg)
+        a = np.cos(t) * u3 + np.sin(t) * ray
+        normal = np.cross(a, side3)
+        total = 0.0
+        for (tip, d, w), (xq, um) in zip(ends, measured):
+            inner = k.ray((tip - d * 0.25 * w)[None])[0]
+            centre = inner * float(normal @ anchor) / float(inner @ normal)
+            radius = 0.5 * w * centre[2] / k.f
+            up = _circle_outline(k, centre, a, radius, tip, d, n2, xq)
+            ok = np.isfinite(um) & np.isfinite(up)
+            if ok.sum() < 5:
+                return np.inf
+            total += float(np.mean((um[ok] - um[ok].min() - (up[ok] - up[ok].min())) ** 2))
+        return total / len(ends)
+
+    flat = error(0.0)
+    tilts = sign * np.arange(TILT_STEP_DEG, TILT_MAX_DEG + 1e-9, TILT_STEP_DEG)
+    errors = [error(float(t)) for t in tilts]
+    best = int(np.argmin(errors))
+    clear = errors[best] <= min(TILT_MIN_GAIN * flat, TILT_MAX_RMS_PX**2)
+    if not clear or best == len(tilts) - 1:
+        # No clear fit, or none within the tilts believed: the arcs are something else
+        # (an end hidden by an object that is not a part, a rounded base).
+        return facing
+    t = np.radians(float(tilts[best]))
+    normal = np.cross(np.cos(t) * u3 + np.sin(t) * ray, side3)
+    normal /= np.linalg.norm(normal)
+    return normal if normal @ facing > 0 else -normal
+
+
+def _round_ends(mask: np.ndarray, pix: np.ndarray, path2: np.ndarray, a2: np.ndarray, n2: np.ndarray) -> list:
+    """The ends of a straight body (its image axis ``path2``, unit ``a2``, across it
+    ``n2``) to read a tilt from: (tip, outward direction, width) of each end as wide as
+    :data:`TILT_MIN_WIDTH_PX` and :data:`TILT_END_SHARE` of the wider. The tip is the
+    mask's farthest pixel along the axis near its middle line; the width is the run
+    across just inside the arc, at 0.6 widths from the tip (a neck's, not the body's)."""
+    length = float(np.linalg.norm(path2[-1] - path2[0]))
+    mid = 0.5 * (path2[0] + path2[-1])
+    along = (pix - mid) @ a2
+    across = (pix - mid) @ n2
+    ends = []
+    for d in (a2, -a2):
+        run = mask_run(mask, mid + d * 0.35 * length, n2)
+        if run is None:
+            continue
+        for _ in range(2):  # the width near the end, then again from the tip it gives
+            width = run[1] - run[0]
+            centre_off = 0.5 * (run[0] + run[1])
+            band = np.abs(across - centre_off) < 0.25 * width
+            if not band.any():
+                break
+            reach = float((along[band] * float(d @ a2)).max()) + 0.5
+            tip = mid + d * reach + n2 * centre_off
+            run = mask_run(mask, tip - d * 0.6 * width, n2)
+            if run is None:
+                break
+        else:
+            ends.append((tip, d, run[1] - run[0]))
+    widest = max((w for _, _, w in ends), default=0.0)
+    return [e for e in ends if e[2] >= max(TILT_MIN_WIDTH_PX, TILT_END_SHARE * widest)]
+
+
+def _end_outline(pix: np.ndarray, tip: np.ndarray, d: np.ndarray, n2: np.ndarray, half: float):
+    """Across an end (``half`` its half-width), at 15 offsets: how far inwards from the
+    tip's line the mask begins."""
+    rel = pix - tip
+    xq = np.linspace(-0.85 * half, 0.85 * half, 15)
+    return xq, _nearest_per_offset(rel @ n2, -(rel @ d), xq)
+
+
+def _circle_outline(k, centre, a, radius, tip, d, n2, xq) -> np.ndarray:
+    """:func:`_end_outline` of the projection of the circle about ``centre`` normal to ``a``."""
+    e1 = np.cross(a, n2.tolist() + [0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    phi = np.linspace(0, 2 * np.pi, 720, endpoint=False)  # under a pixel apart on a wide end
+    q = k.project(centre + radius * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2))) - tip
+    return _nearest_per_offset(q @ n2, -(q @ d), xq)
+
+
+def _nearest_per_offset(x: np.ndarray, u: np.ndarray, xq: np.ndarray) -> np.ndarray:
+    """For points at offsets ``x`` across the axis and depths ``u`` inwards from the tip's
+    line, the least depth within 0.75 px of each offset ``xq`` (NaN where none is)."""
+    out = np.full(len(xq), np.nan)
+    for i, x0 in enumerate(xq):
+        sel = np.abs(x - x0) < 0.75
+        if sel.any():
+            out[i] = u[sel].min()
+    return out
 
 
 def _width_across(mask: np.ndarray, path2: np.ndarray) -> float:
