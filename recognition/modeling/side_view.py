@@ -117,6 +117,10 @@ TILT_STEP_DEG = 2.0
 #: (a bottle's neck is not its base).
 TILT_MIN_WIDTH_PX = 16.0
 TILT_END_SHARE = 0.85
+#: ... and only for a body whose width is steady to within this ratio at these shares
+#: of its length from its wider end (:func:`_steady_side`).
+TILT_STEADY_RATIO = 1.12
+TILT_STEADY_AT = (0.2, 0.3, 0.4, 0.5)
 #: The tilt is kept only where its arcs fit at most this share of the untilted one's
 #: error, and to within this many pixels (root mean square).
 TILT_MIN_GAIN = 0.5
@@ -143,6 +147,8 @@ def _tilted_plane(
         return facing
     a2 = a2 / float(np.linalg.norm(a2))
     n2 = np.array([-a2[1], a2[0]])
+    if not _steady_side(mask, path2, n2):
+        return facing
     mid = 0.5 * (path2[0] + path2[-1])
     ys, xs = np.nonzero(mask)
     pix = np.column_stack([xs, ys]) + 0.5
@@ -188,6 +194,25 @@ def _tilted_plane(
     normal = np.cross(np.cos(t) * u3 + np.sin(t) * ray, side3)
     normal /= np.linalg.norm(normal)
     return normal if normal @ facing > 0 else -normal
+
+
+def _steady_side(mask: np.ndarray, path2: np.ndarray, n2: np.ndarray) -> bool:
+    """Whether a straight body's width is steady (within :data:`TILT_STEADY_RATIO`) from
+    0.2 to 0.5 of its length from its wider end: a can's or a bottle's is, a horn's or a
+    cone's, tapering all along, is not. Such a body can bend in depth where its outline
+    runs straight (a horn curving towards the camera), and its base's arc then tells the
+    base's tilt, not the chord's: two generated horns went 3.98% -> 5.08% and 3.01% ->
+    5.28% tilted by it."""
+    widths = []
+    for f in TILT_STEADY_AT:
+        row = []
+        for p in (path2[0] + f * (path2[-1] - path2[0]), path2[-1] + f * (path2[0] - path2[-1])):
+            run = mask_run(mask, p, n2)
+            row.append(run[1] - run[0] if run else 0.0)
+        widths.append(row)
+    w = np.asarray(widths)
+    side = w[:, int(np.argmax(w.sum(axis=0)))]
+    return bool(side.min() > 0 and side.max() <= TILT_STEADY_RATIO * side.min())
 
 
 def _round_ends(mask: np.ndarray, pix: np.ndarray, path2: np.ndarray, a2: np.ndarray, n2: np.ndarray) -> list:

@@ -95,3 +95,22 @@ def test_a_generated_bottle_seen_from_the_side_is_tilted(tmp_path, seed, index):
 
     assert axis_error(ModelingOptions(side_tilt=False)) > 12.0
     assert axis_error(ModelingOptions()) < 8.0
+
+
+def test_a_horn_that_tapers_all_along_is_not_tilted_by_its_base(tmp_path):
+    # A generated horn (seed 7013) whose outline runs straight while it bends in depth:
+    # its base's arc tells the base's tilt, not the chord's, and tilted by it the model
+    # went 3.98% -> 5.08% in 3D error. Its width is not steady anywhere, so it is not.
+    from autosweep_cad.graph import load_graph
+    from recognition.masks import read_masks
+    from recognition.synth.engine import SynthConfig, write_scene
+
+    write_scene(SynthConfig(count=40, seed=7013, size=256, families=("horn",)), 3, tmp_path)
+    masks = read_masks(tmp_path / "scene_000003" / "masks")
+    (body,) = masks.bodies
+    assert not masks.profiles
+    k = Intrinsics.of(load_graph(tmp_path / "scene_000003" / "parts.json").camera)
+    flat = fit_side_view(body, k, options=ModelingOptions(side_tilt=False))
+    tilted = fit_side_view(body, k)
+    assert flat is not None and tilted is not None and flat.straight
+    np.testing.assert_allclose(tilted.swept.centres, flat.swept.centres)
