@@ -492,7 +492,9 @@ def straight_sweep(
         t_end = float(ts[np.argmin(np.linalg.norm(proj - goal, axis=1))])
         swept = sweep(t_end)
     if half is None:
-        t_end = _tuned_length(union, k, start, a, ref, size0, t_end)
+        # Where the rim hides the whole side, the search is told of it too: without, the
+        # sections it sizes are the rim's chord and the shortest cup matches best.
+        t_end = _tuned_length(union, k, start, a, ref, size0, t_end, cap if swept.behind_cap else None)
     return sweep(t_end, inscribed_end=True, edges=edges, hidden_ends=hidden)
 
 
@@ -504,8 +506,11 @@ LENGTH_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.25, 1.4, 1.6)
 LENGTH_SEARCH_PX = 128
 
 
-def _tuned_length(union: np.ndarray, k: Intrinsics, start, a, ref, size0: float, t_end: float) -> float:
-    """The straight cylinder's length whose swept silhouette best matches the mask.
+def _tuned_length(
+    union: np.ndarray, k: Intrinsics, start, a, ref, size0: float, t_end: float, cap: np.ndarray | None = None
+) -> float:
+    """The straight cylinder's length whose swept silhouette best matches the mask
+    (``cap``: the end face, whose chords the candidates' sections do not measure).
 
     The end-cap estimate misses where the body bulges below its profile (a pot under its
     lid) or narrows to a rounded end: there the far outline is no end cap's arc. Each
@@ -517,11 +522,14 @@ def _tuned_length(union: np.ndarray, k: Intrinsics, start, a, ref, size0: float,
     scale = min(1.0, LENGTH_SEARCH_PX / max(union.shape))
     h, w = max(8, round(union.shape[0] * scale)), max(8, round(union.shape[1] * scale))
     small = cv2.resize(union.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA) > 0
+    small_cap = None if cap is None else cv2.resize(cap.astype(np.uint8), (w, h), interpolation=cv2.INTER_AREA) > 0
     ks = Intrinsics.square(k.f * w / union.shape[1], w, h, k.cx * w / union.shape[1], k.cy * h / union.shape[0])
     best, best_iou = t_end, -1.0
     for factor in LENGTH_FACTORS:
         try:
-            sw = sweep_axis(np.array([start, start + a * t_end * factor]), small, ks, ref=ref, size0=size0)
+            sw = sweep_axis(
+                np.array([start, start + a * t_end * factor]), small, ks, ref=ref, size0=size0, cap=small_cap
+            )
         except BadInputError:
             continue
         iou = silhouette_iou([Fitted(None, PartKind.CYLINDER, sw, ref, True, None)], ks, small)  # type: ignore[arg-type]

@@ -43,6 +43,9 @@ class SweptAxis:
     centres: np.ndarray
     tangents: np.ndarray
     sizes: np.ndarray
+    #: Every frame past the first was behind the end face it starts from, and was sized
+    #: as the largest section inside the mask (:func:`_behind_cap`).
+    behind_cap: bool = False
 
 
 def laplacian_smooth(
@@ -430,17 +433,16 @@ def sweep_axis(
     ``recentre``: the normal of the plane the axis lies in; the frame centres are then
     moved in it to the middle of the mask across the axis and smoothed, iterated with the
     sizes (:func:`recentred`).
-    ``edges``: the photo's edge map at the mask's resolution (:func:`edge_runs`); each
-    frame's run across the axis is then moved towards the edges near its ends
-    (:func:`edge_runs`) before the size is fitted to it; the first frame stays the
-    profile's. None: the mask alone.
+    ``edges``: the photo's edge map at the mask's resolution; each frame's run across the
+    axis is then moved towards the edges near its ends (:func:`edge_runs`) before the
+    size is fitted to it (the first frame stays the profile's); None: the mask alone.
     ``occluders``: other parts' pixels, which the runs across the axis go on across
     (:func:`visible_runs`); None: the mask's own runs. ``hidden_ends``: and a frame whose
     run has one end hidden by them, or by the photo's border, is sized from its other
     side alone (about the projected centre, through the section's own projection); one
     with both ends hidden is not measured. ``cap``: the mask of the end face the sweep
     starts from (its profile); a frame whose run ends both lie on it is not measured
-    (:func:`_off_cap`).
+    (:func:`_off_cap`), and where no frame is, those are sized by :func:`_behind_cap`.
     """
     from recognition.modeling.axis import resample
 
@@ -465,7 +467,8 @@ def sweep_axis(
     good = (d2n >= 1e-9) & np.isfinite(size)
     good[0] = False
     sizes[good] = size[good]
-    if cap is not None and good.sum() < 2:
+    behind = cap is not None and good.sum() < 2
+    if behind:
         sizes = _behind_cap(sizes, cap, mask, occluders, k, pts, tang, ref, half, c2, across, d2n)
     sizes = _filled(sizes, size0)
     if hold_end:
@@ -482,7 +485,7 @@ def sweep_axis(
         sizes = held
     sizes = laplacian_smooth(sizes)
     sizes[0] = size0
-    return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0))
+    return SweptAxis(pts, tang, np.maximum(sizes, 1e-3 * size0), behind_cap=behind)
 
 
 #: Re-centring (paper §5.4, the joint smoothing of centres): at most this many rounds,

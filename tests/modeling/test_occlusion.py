@@ -117,8 +117,9 @@ def test_a_cup_whose_rim_hides_all_but_a_crescent_tapers_into_it(tmp_path, index
     """Generated cups (seed 7012) seen so steeply from above that every section below the
     rim is behind the top face: none could be measured, so all kept the rim's size, and
     the cup came out a short cylinder (depth 0.36 and 0.21 rim radii, against 0.93 and
-    0.66). Each such section takes the largest size that stays inside the mask: the cup
-    narrows and reaches at least two thirds of its depth."""
+    0.66). Each such section takes the largest size that stays inside the mask, and the
+    length search is told of the rim: the cup narrows and reaches 0.89 and 0.56 (0.65
+    and 0.44 with the sections alone)."""
     write_scene(SynthConfig(count=40, seed=7012, size=256, families=("cup",)), index, tmp_path)
     d = tmp_path / f"scene_{index:06d}"
     truth = load_graph(d / "parts.json")
@@ -126,4 +127,4 @@ def test_a_cup_whose_rim_hides_all_but_a_crescent_tapers_into_it(tmp_path, index
     depth, taper = _depth_and_taper(graph.parts[0])
     true_depth, true_taper = _depth_and_taper(truth.parts[0])
     assert taper < 0.9 and abs(taper - true_taper) < 0.15
-    assert depth > 0.6 * true_depth
+    assert depth > 0.8 * true_depth
