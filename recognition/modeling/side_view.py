@@ -4,6 +4,8 @@ from the side (about the line they are mirrored about), boxes from their outline
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
@@ -132,30 +134,23 @@ def _tilted_plane(
 ) -> np.ndarray:
     """The plane (its normal) that a straight side view's axis is lifted onto: the one
     through the image axis whose tilt out of the plane facing the camera (``facing``)
-    makes the body's round ends project as the mask's end arcs.
+    makes the body's round ends project as the mask's end arcs (:func:`_arc_error`).
 
-    A round end seen edge-on is a straight cut across the axis; tilted by t, it is half
-    an ellipse whose depth grows as sin t (seen from the ray to that end, so under
-    perspective each end differs). The end's outline across the axis is compared with the
-    projection of a circle as wide as the mask there, on the tilted axis, at every tilt.
     The arcs do not tell which end comes nearer (both bulge outwards); that is taken from
     how objects are photographed, from above: a standing body's (an axis within 45
     degrees of the image's vertical) lower end is the farther, a lying one's upper end.
     Returns ``facing`` when no end is wide enough or no tilt fits clearly better."""
     a2 = path2[-1] - path2[0]
-    if float(np.linalg.norm(a2)) < 1e-9:
+    length = float(np.linalg.norm(a2))
+    if length < 1e-9:
         return facing
-    a2 = a2 / float(np.linalg.norm(a2))
-    n2 = np.array([-a2[1], a2[0]])
-    if not _steady_side(mask, path2, n2):
+    a2 = a2 / length
+    if not _steady_side(mask, path2, np.array([-a2[1], a2[0]])):
         return facing
     mid = 0.5 * (path2[0] + path2[-1])
-    ys, xs = np.nonzero(mask)
-    pix = np.column_stack([xs, ys]) + 0.5
-    ends = _round_ends(mask, pix, path2, a2, n2)
+    ends = _round_ends(mask, [(mid + a2 * 0.35 * length, a2), (mid - a2 * 0.35 * length, -a2)])
     if not ends:
         return facing
-    measured = [_end_outline(pix, tip, d, n2, 0.5 * w) for tip, d, w in ends]
     ray = -facing / np.linalg.norm(facing)  # into the scene
     on = onto_plane(np.array([mid, mid + a2]), anchor, facing, k)
     u3 = on[1] - on[0]  # towards +a2, in the plane facing the camera
@@ -169,17 +164,7 @@ def _tilted_plane(
         t = np.radians(tilt_deg)
         a = np.cos(t) * u3 + np.sin(t) * ray
         normal = np.cross(a, side3)
-        total = 0.0
-        for (tip, d, w), (xq, um) in zip(ends, measured):
-            inner = k.ray((tip - d * 0.25 * w)[None])[0]
-            centre = inner * float(normal @ anchor) / float(inner @ normal)
-            radius = 0.5 * w * centre[2] / k.f
-            up = _circle_outline(k, centre, a, radius, tip, d, n2, xq)
-            ok = np.isfinite(um) & np.isfinite(up)
-            if ok.sum() < 5:
-                return np.inf
-            total += float(np.mean((um[ok] - um[ok].min() - (up[ok] - up[ok].min())) ** 2))
-        return total / len(ends)
+        return float(np.mean([_arc_error(e, k, a, normal, anchor) for e in ends]))
 
     flat = error(0.0)
     tilts = sign * np.arange(TILT_STEP_DEG, TILT_MAX_DEG + 1e-9, TILT_STEP_DEG)
@@ -215,19 +200,35 @@ def _steady_side(mask: np.ndarray, path2: np.ndarray, n2: np.ndarray) -> bool:
     return bool(side.min() > 0 and side.max() <= TILT_STEADY_RATIO * side.min())
 
 
-def _round_ends(mask: np.ndarray, pix: np.ndarray, path2: np.ndarray, a2: np.ndarray, n2: np.ndarray) -> list:
-    """The ends of a straight body (its image axis ``path2``, unit ``a2``, across it
-    ``n2``) to read a tilt from: (tip, outward direction, width) of each end as wide as
-    :data:`TILT_MIN_WIDTH_PX` and :data:`TILT_END_SHARE` of the wider. The tip is the
-    mask's farthest pixel along the axis near its middle line; the width is the run
-    across just inside the arc, at 0.6 widths from the tip (a neck's, not the body's)."""
-    length = float(np.linalg.norm(path2[-1] - path2[0]))
-    mid = 0.5 * (path2[0] + path2[-1])
-    along = (pix - mid) @ a2
-    across = (pix - mid) @ n2
-    ends = []
-    for d in (a2, -a2):
-        run = mask_run(mask, mid + d * 0.35 * length, n2)
+@dataclass(frozen=True)
+class RoundEnd:
+    """A round end of a body's mask: ``tip`` (2,) its farthest pixel along the axis,
+    ``out`` (2,) the unit image direction outwards along the axis, ``across`` square to
+    it, ``width`` the mask's width just inside the end's arc, and the arc itself: at
+    ``offsets`` across the axis, how far inwards from the tip's line the mask begins
+    (``depths``)."""
+
+    tip: np.ndarray
+    out: np.ndarray
+    across: np.ndarray
+    width: float
+    offsets: np.ndarray
+    depths: np.ndarray
+
+
+def _round_ends(mask: np.ndarray, inner: list[tuple[np.ndarray, np.ndarray]]) -> list[RoundEnd]:
+    """The ends to read an arc from, each given by a point on the axis inside it and the
+    unit direction outwards: those as wide as :data:`TILT_MIN_WIDTH_PX` and
+    :data:`TILT_END_SHARE` of the widest. The tip is the mask's farthest pixel along the
+    axis near its middle line; the width is the run across at 0.6 widths from the tip
+    (a neck's, not the body's)."""
+    ys, xs = np.nonzero(mask)
+    pix = np.column_stack([xs, ys]) + 0.5
+    found = []
+    for origin, d in inner:
+        n = np.array([-d[1], d[0]])
+        along, across = (pix - origin) @ d, (pix - origin) @ n
+        run = mask_run(mask, origin, n)
         if run is None:
             continue
         for _ in range(2):  # the width near the end, then again from the tip it gives
@@ -236,33 +237,45 @@ def _round_ends(mask: np.ndarray, pix: np.ndarray, path2: np.ndarray, a2: np.nda
             band = np.abs(across - centre_off) < 0.25 * width
             if not band.any():
                 break
-            reach = float((along[band] * float(d @ a2)).max()) + 0.5
-            tip = mid + d * reach + n2 * centre_off
-            run = mask_run(mask, tip - d * 0.6 * width, n2)
+            tip = origin + d * (float(along[band].max()) + 0.5) + n * centre_off
+            run = mask_run(mask, tip - d * 0.6 * width, n)
             if run is None:
                 break
         else:
-            ends.append((tip, d, run[1] - run[0]))
-    widest = max((w for _, _, w in ends), default=0.0)
-    return [e for e in ends if e[2] >= max(TILT_MIN_WIDTH_PX, TILT_END_SHARE * widest)]
+            found.append((tip, d, n, run[1] - run[0]))
+    widest = max((w for *_, w in found), default=0.0)
+    ends = []
+    for tip, d, n, w in found:
+        if w >= max(TILT_MIN_WIDTH_PX, TILT_END_SHARE * widest):
+            rel = pix - tip
+            offsets = np.linspace(-0.85, 0.85, 15) * 0.5 * w
+            ends.append(RoundEnd(tip, d, n, w, offsets, _nearest_per_offset(rel @ n, -(rel @ d), offsets)))
+    return ends
 
 
-def _end_outline(pix: np.ndarray, tip: np.ndarray, d: np.ndarray, n2: np.ndarray, half: float):
-    """Across an end (``half`` its half-width), at 15 offsets: how far inwards from the
-    tip's line the mask begins."""
-    rel = pix - tip
-    xq = np.linspace(-0.85 * half, 0.85 * half, 15)
-    return xq, _nearest_per_offset(rel @ n2, -(rel @ d), xq)
+def _arc_error(end: RoundEnd, k: Intrinsics, a: np.ndarray, normal: np.ndarray, point: np.ndarray) -> float:
+    """How far (mean square, pixels) ``end``'s arc is from the projection of a circle as
+    wide as the end, normal to the axis direction ``a``, centred just inside the end on
+    the plane through ``point`` with ``normal``; inf where under 5 offsets compare.
 
-
-def _circle_outline(k, centre, a, radius, tip, d, n2, xq) -> np.ndarray:
-    """:func:`_end_outline` of the projection of the circle about ``centre`` normal to ``a``."""
-    e1 = np.cross(a, n2.tolist() + [0.0])
+    A round end seen edge-on is a straight cut across the axis; tilted by t, it is half
+    an ellipse whose depth grows as sin t, seen from the ray to that end (so under
+    perspective each end of a body differs). Only the arc's shape is compared: both
+    outlines start at their least depth."""
+    inner = k.ray((end.tip - end.out * 0.25 * end.width)[None])[0]
+    centre = inner * float(normal @ point) / float(inner @ normal)
+    radius = 0.5 * end.width * centre[2] / k.f
+    e1 = np.cross(a, end.across.tolist() + [0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(a, e1)
     phi = np.linspace(0, 2 * np.pi, 720, endpoint=False)  # under a pixel apart on a wide end
-    q = k.project(centre + radius * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2))) - tip
-    return _nearest_per_offset(q @ n2, -(q @ d), xq)
+    q = k.project(centre + radius * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2))) - end.tip
+    depths = _nearest_per_offset(q @ end.across, -(q @ end.out), end.offsets)
+    ok = np.isfinite(end.depths) & np.isfinite(depths)
+    if ok.sum() < 5:
+        return np.inf
+    seen, model = end.depths[ok], depths[ok]
+    return float(np.mean((seen - seen.min() - (model - model.min())) ** 2))
 
 
 def _nearest_per_offset(x: np.ndarray, u: np.ndarray, xq: np.ndarray) -> np.ndarray:
