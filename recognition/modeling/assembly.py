@@ -252,13 +252,16 @@ def _up(
     fitted: list[Fitted], coaxial: tuple[tuple[str, ...], ...], same_floor: tuple[tuple[str, ...], ...] = ()
 ) -> np.ndarray:
     """The world's up in the camera frame: the first profile's outward normal (with none,
-    side views only, the image's up); where parts were stacked, the stack's shared axis,
+    side views only, the first straight body's axis where it stands, within 45 degrees
+    of the image's vertical, turned to the image's up: a bottle seen from the side and
+    tilted by its ends, :func:`recognition.modeling.side_view.fit_side_view`, stands
+    upright; else the image's up); where parts were stacked, the stack's shared axis,
     turned to agree: it keeps the stack exactly vertical, so that moving a part up it
     keeps the part on the axis (the longest stack's); else, where legs stand on one
     floor, the floor's normal (their common axis), which puts their feet at one height
     (the largest set's)."""
     first = next((f.profile for f in fitted if f.profile is not None), None)
-    up = first.normal.copy() if first is not None else np.array([0.0, -1.0, 0.0])
+    up = first.normal.copy() if first is not None else _standing_axis(fitted)
     up /= np.linalg.norm(up)
     fits = {f.body.name: f for f in fitted}
     stack = max((c for c in coaxial if all(b in fits for b in c)), key=len, default=None)
@@ -269,6 +272,21 @@ def _up(
         axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
         up = axis if axis @ up >= 0 else -axis
     return up
+
+
+def _standing_axis(fitted: list[Fitted]) -> np.ndarray:
+    """The first straight body's axis turned to the image's up, where it stands (within
+    45 degrees of the image's vertical); else the image's up, (0, -1, 0)."""
+    image_up = np.array([0.0, -1.0, 0.0])
+    for f in fitted:
+        if f.straight:
+            c = f.swept.centres
+            axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
+            seen = np.array([axis[0], axis[1]])  # roughly its image direction
+            if np.linalg.norm(seen) > 1e-9 and abs(seen[1]) >= np.cos(np.radians(45.0)) * np.linalg.norm(seen):
+                return axis if axis @ image_up >= 0 else -axis
+            break
+    return image_up
 
 
 def _coaxial_relations(

@@ -95,6 +95,10 @@ def test_a_generated_bottle_seen_from_the_side_is_tilted(tmp_path, seed, index):
 
     assert axis_error(ModelingOptions(side_tilt=False)) > 12.0
     assert axis_error(ModelingOptions()) < 8.0
+    # Tilted out of the image's up, the bottle still stands upright in the part graph:
+    # the world's up is its axis, so that a CAD tool shows it standing on the XY plane.
+    points = np.array(model_from_masks(masks, focal_px=truth.camera.fx).graph.parts[0].trajectory.points)
+    assert angle_deg(points[-1] - points[0], np.array([0.0, 0.0, 1.0])) < 0.5
 
 
 def test_a_horn_that_tapers_all_along_is_not_tilted_by_its_base(tmp_path):
