@@ -29,6 +29,7 @@ from autosweep_cad.graph import (
 from autosweep_cad.graph.axis import check_sweep
 from autosweep_cad.graph.camera import Intrinsics
 from autosweep_cad.graph.transform import scaled_profile
+from recognition.modeling.axis import stands
 from recognition.modeling.fitted import Fitted, tube_mesh
 from recognition.modeling.profile_fit import (
     Circle3D,
@@ -252,8 +253,8 @@ def _up(
     fitted: list[Fitted], coaxial: tuple[tuple[str, ...], ...], same_floor: tuple[tuple[str, ...], ...] = ()
 ) -> np.ndarray:
     """The world's up in the camera frame: the first profile's outward normal (with none,
-    side views only, the first straight body's axis where it stands, within 45 degrees
-    of the image's vertical, turned to the image's up: a bottle seen from the side and
+    side views only, the first straight body's axis where it stands
+    (:func:`~recognition.modeling.axis.stands`), turned to the image's up: a bottle seen from the side and
     tilted by its ends, :func:`recognition.modeling.side_view.fit_side_view`, stands
     upright; else the image's up); where parts were stacked, the stack's shared axis,
     turned to agree: it keeps the stack exactly vertical, so that moving a part up it
@@ -275,15 +276,15 @@ def _up(
 
 
 def _standing_axis(fitted: list[Fitted]) -> np.ndarray:
-    """The first straight body's axis turned to the image's up, where it stands (within
-    45 degrees of the image's vertical); else the image's up, (0, -1, 0)."""
+    """The first straight body's axis turned to the image's up, where it stands
+    (:func:`~recognition.modeling.axis.stands`, on the axis's x and y in the camera
+    frame, nearly its image direction); else the image's up, (0, -1, 0)."""
     image_up = np.array([0.0, -1.0, 0.0])
     for f in fitted:
         if f.straight:
             c = f.swept.centres
             axis = (c[-1] - c[0]) / max(float(np.linalg.norm(c[-1] - c[0])), 1e-12)
-            seen = np.array([axis[0], axis[1]])  # roughly its image direction
-            if np.linalg.norm(seen) > 1e-9 and abs(seen[1]) >= np.cos(np.radians(45.0)) * np.linalg.norm(seen):
+            if stands(axis[:2]):
                 return axis if axis @ image_up >= 0 else -axis
             break
     return image_up

@@ -13,9 +13,29 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STRAIGHT_DEVIATION", "follows_line", "resample", "skeleton_path", "smooth_polyline"]
+__all__ = [
+    "STANDING_DEG",
+    "STRAIGHT_DEVIATION",
+    "follows_line",
+    "resample",
+    "skeleton_path",
+    "smooth_polyline",
+    "stands",
+]
 
 STRAIGHT_DEVIATION = 0.06
+#: A body whose image axis is within this many degrees of the image's vertical stands
+#: (:func:`stands`).
+STANDING_DEG = 45.0
+
+
+def stands(direction2: np.ndarray) -> bool:
+    """Whether an image direction (2,) (x right, y down) is within :data:`STANDING_DEG`
+    of the image's vertical: a standing body's axis, not a lying one's."""
+    norm = float(np.linalg.norm(direction2))
+    return norm > 1e-9 and abs(float(direction2[1])) >= np.cos(np.radians(STANDING_DEG)) * norm
+
+
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 

@@ -69,7 +69,7 @@ def fit_side_view(
     straight = squat or axis_mod.follows_line(path2, path2[0], path2[-1] - path2[0], trim=0.0)
     if straight and square:
         return None
-    if straight and not square and options.side_tilt:
+    if straight and options.side_tilt:
         plane_n = _tilted_plane(body.mask, path2, k, anchor, plane_n)
     pts3 = onto_plane(path2, anchor, plane_n, k)
     if straight:
@@ -137,8 +137,9 @@ def _tilted_plane(
     makes the body's round ends project as the mask's end arcs (:func:`_arc_error`).
 
     The arcs do not tell which end comes nearer (both bulge outwards); that is taken from
-    how objects are photographed, from above: a standing body's (an axis within 45
-    degrees of the image's vertical) lower end is the farther, a lying one's upper end.
+    how objects are photographed, from above: a standing body's
+    (:func:`~recognition.modeling.axis.stands`) lower end is the farther, a lying one's
+    upper end.
     Returns ``facing`` when no end is wide enough or no tilt fits clearly better."""
     a2 = path2[-1] - path2[0]
     length = float(np.linalg.norm(a2))
@@ -156,14 +157,17 @@ def _tilted_plane(
     u3 = on[1] - on[0]  # towards +a2, in the plane facing the camera
     u3 /= np.linalg.norm(u3)
     side3 = np.cross(u3, ray)
-    standing = abs(a2[1]) >= np.cos(np.radians(45.0))
     # +tilt takes the +a2 end away from the camera; a2 points down the image when a2[1] > 0.
-    sign = 1.0 if (a2[1] > 0) == standing else -1.0
+    sign = 1.0 if (a2[1] > 0) == axis_mod.stands(a2) else -1.0
 
-    def error(tilt_deg: float) -> float:
+    def tilted(tilt_deg: float) -> tuple[np.ndarray, np.ndarray]:
+        """The axis direction and the normal of the plane through it and ``side3``."""
         t = np.radians(tilt_deg)
         a = np.cos(t) * u3 + np.sin(t) * ray
-        normal = np.cross(a, side3)
+        return a, np.cross(a, side3)
+
+    def error(tilt_deg: float) -> float:
+        a, normal = tilted(tilt_deg)
         return float(np.mean([_arc_error(e, k, a, normal, anchor) for e in ends]))
 
     flat = error(0.0)
@@ -175,8 +179,7 @@ def _tilted_plane(
         # No clear fit, or none within the tilts believed: the arcs are something else
         # (an end hidden by an object that is not a part, a rounded base).
         return facing
-    t = np.radians(float(tilts[best]))
-    normal = np.cross(np.cos(t) * u3 + np.sin(t) * ray, side3)
+    _, normal = tilted(float(tilts[best]))
     normal /= np.linalg.norm(normal)
     return normal if normal @ facing > 0 else -normal
 
