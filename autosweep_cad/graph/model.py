@@ -470,15 +470,20 @@ def _graph_from_valid_dict(doc: dict[str, Any]) -> PartGraph:
                 angle_deg=float(prof.get("angle_deg", 0.0)),
             )
         td = pd["trajectory"]
-        normal = _vec(td["plane"]["normal"])
+        written = _vec(td["plane"]["normal"])
         # Divide by the largest component first: squaring 1e300 overflows to inf, and
         # the "unit" normal would come out as zero.
-        big = max(abs(c) for c in normal)
+        big = max(abs(c) for c in written)
         if big < 1e-12:
             raise PartGraphError(f"{pd['name']}.trajectory.plane.normal", "must not be the zero vector")
-        normal = (normal[0] / big, normal[1] / big, normal[2] / big)
+        normal = (written[0] / big, written[1] / big, written[2] / big)
         length = math.sqrt(sum(c * c for c in normal))
         normal = (normal[0] / length, normal[1] / length, normal[2] / length)
+        if max(abs(a - b) for a, b in zip(normal, written, strict=True)) < 1e-12:
+            # Already a unit vector (as every graph this project writes has): kept as
+            # written, since normalizing again may move its last bit, and a graph read
+            # back should be the graph written.
+            normal = written
         traj = Trajectory(
             curve=CurveKind(td["curve"]),
             plane=TrajectoryPlane(origin=_vec(td["plane"]["origin"]), normal=normal),

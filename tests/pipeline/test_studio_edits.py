@@ -190,7 +190,9 @@ def test_a_new_dimension_keeps_the_number_edits(studio):
     assert v.result.graph.part("body_0").profile == Circle(40.0)
     assert measured(v.result.graph, "body_0", Measure.HEIGHT) == pytest.approx(95.0, rel=1e-3)
     # An edit in mm that holds the measure: no scale reaches it, and the model stays.
-    held = studio.edit("op", "height:body_0:80")
+    # (At 80 mm the scaled handle would bend tighter than its section first, which is
+    # refused as such.)
+    held = studio.edit("op", "height:body_0:85")
     with pytest.raises(BadInputError, match=r"^height of body_0: scaling the model does not make it 95 mm"):
         studio.set_dimension("body_0", Measure.HEIGHT, 95.0)
     assert studio.current is held
