@@ -40,7 +40,7 @@ from autosweep_cad.graph.camera import world_to_camera
 from autosweep_cad.pipeline.preview import graph_mesh, model_silhouette, overlay
 from recognition.masks import MaskClass, load_photo, read_masks
 from recognition.metrics import MaskScores, mask_iou
-from recognition.modeling import model_from_masks
+from recognition.modeling import ModelingOptions, model_from_masks
 
 __all__ = ["EvalConfig", "chamfer_error", "evaluate", "surface_samples"]
 
@@ -152,7 +152,9 @@ def _score(
             row["mask_iou"] = {
                 c: mask_iou(masks.union(masks.of(c)), given.union(given.of(c))) for c in MaskClass if given.of(c)
             }
-        res = model_from_masks(masks, focal_px=focal, classifier=trajectory_classifier())
+        # The network's outlines are too rough for the far rims (ModelingOptions.rim_focal).
+        options = ModelingOptions(rim_focal=cfg.masks != "predicted")
+        res = model_from_masks(masks, focal_px=focal, classifier=trajectory_classifier(), options=options)
     except AutosweepError as err:
         return {**row, "status": "no_part" if err.exit_code == 3 else "error", "message": str(err)}
     seconds = time.perf_counter() - t0

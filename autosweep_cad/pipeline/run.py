@@ -26,7 +26,7 @@ from autosweep_cad.errors import NothingFoundError
 from autosweep_cad.solids.build import Model
 from autosweep_cad.staging import check_output_dir, staged_dir
 from recognition.masks import Box, MaskError, MaskSet, exif_focal_px, load_photo, read_masks, write_masks
-from recognition.modeling import FittedParts, ModelingResult, fit_parts, graph_from_fit
+from recognition.modeling import FittedParts, ModelingOptions, ModelingResult, fit_parts, graph_from_fit
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -138,6 +138,7 @@ def fit_mask_set(
     fov_deg,
     assign=None,
     predicted: bool = False,
+    network: bool = False,
     cache=None,
     ends=None,
 ) -> tuple[FittedParts, str | None]:
@@ -145,7 +146,10 @@ def fit_mask_set(
     ``assign``: profile mask -> body mask pairs that override the labelling (the studio's
     "this profile belongs to that body"). ``predicted``: the masks are the network's for
     this photo, and the sizes are fitted to the photo's edges as well (:func:`photo_edges`;
-    given masks are the user's word for the outline and are fitted alone). ``cache``: a
+    given masks are the user's word for the outline and are fitted alone). ``network``:
+    the masks are the network's, at least in part; their outlines are a few pixels off,
+    so the focal length, when none is given, is not read from the far rims
+    (``ModelingOptions.rim_focal``). ``cache``: a
     :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's).
     ``ends``: body mask -> the pixel where its axis ends (the studio's stroked parts;
     ``fit_parts(ends=...)``)."""
@@ -159,6 +163,7 @@ def fit_mask_set(
         edges=edges,
         cache=cache,
         ends=ends,
+        options=ModelingOptions(rim_focal=not network),
     )
     return fit, source
 
@@ -401,7 +406,7 @@ def recognize(
     # The sweep's edge term (fit_mask_set(predicted=True)) is not on in photo runs yet: it is
     # tested on generated scenes, and its effect on the recognition benchmarks and on
     # real photos is still to be measured (issue 18).
-    fit, source = fit_mask_set(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg)
+    fit, source = fit_mask_set(image, seg.masks, photo, focal_px=focal_px, fov_deg=fov_deg, network=True)
     return seg.masks, seg.scores, fit, source, {"read": t1 - t0, **seg.seconds}
 
 

@@ -20,6 +20,7 @@ from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Rect3D,
     _corner_offsets,
+    crack_points,
     mask_outline,
     rect_corners,
     rectangle_from_quad,
@@ -108,10 +109,7 @@ def _crack_outline(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     from scipy.ndimage import distance_transform_edt
 
     ch, cw = m.shape
-    mp = np.pad(m, 1)
-    yh, xh = np.nonzero(mp[:, 1:] != mp[:, :-1])  # crack right of column xh - 1
-    yv, xv = np.nonzero(mp[1:, :] != mp[:-1, :])
-    line = np.vstack([np.column_stack([xh, yh - 0.5]), np.column_stack([xv - 0.5, yv])])
+    line = crack_points(m)
     edge = np.ones((2 * ch + 1, 2 * cw + 1), bool)
     xi = np.clip(np.round(2 * line[:, 0]).astype(int), 0, 2 * cw)
     yi = np.clip(np.round(2 * line[:, 1]).astype(int), 0, 2 * ch)

@@ -1,5 +1,18 @@
-"""The focal length when neither the user nor EXIF gives it: a rectangle's vanishing
-points where they are finite, else a typical camera's.
+"""The focal length when neither the user nor EXIF gives it (docs/modeling.md item 8): a
+rectangle's vanishing points where they are finite, else the far rims of round bodies
+seen with their profile, else a typical camera's.
+
+**The far rim** (two parallel circles, beyond the paper, whose E_f is flat near the image
+centre). A round body's profile and its far end are circles on one axis. At a trial focal
+length the profile's ellipse fixes the axis in 3D; the far end is then a circle on that
+axis whose place along it and radius are free, and only its tilt to the ray is fixed. The
+ray to the far end differs from the ray to the profile by about their image distance over
+the focal length, so at the wrong focal length the far rim's half ellipse is too round or
+too flat for the outline. Each FoV's fit residual over the outline's far arc is turned into
+a log-likelihood, summed over the photo's bodies, with a prior about the typical camera.
+A taper cannot absorb this (it changes the far rim's size, not its tilt), but a far end
+seen only as a short arc (a cup narrowing downwards, seen steeply from above) fits a range
+of tilts; see docs/modeling.md for what it measures and where it falls short.
 """
 
 from __future__ import annotations
@@ -9,8 +22,15 @@ import math
 import numpy as np
 
 from autosweep_cad.errors import BadInputError
-from recognition.masks import MaskSet
+from autosweep_cad.graph.camera import Intrinsics
+from recognition.masks import Instance, MaskSet
+from recognition.modeling.body import CURVED_UNSURE, tube_end_face
 from recognition.modeling.profile_fit import (
+    Circle3D,
+    circle_conic,
+    conic_distance,
+    crack_points,
+    fit_ellipse,
     fit_quad,
     focal_from_quad,
 )
@@ -22,23 +42,47 @@ FOV_RANGE_DEG = (20.0, 80.0)
 #: for unknown intrinsics (a long-side FoV of 45 degrees).
 DEFAULT_FOCAL_PER_SIDE = 1.2
 
+#: The far rims are compared at vertical FoVs across :data:`FOV_RANGE_DEG` in these steps.
+RIM_FOV_STEP_DEG = 2.0
+#: Outline points this near another part's mask or the photo's border are not the far
+#: rim's (what hides it, or a cut), nor are those this near the profile's own ellipse
+#: (seen steeply, a cup's outline below its rim is the rim).
+RIM_FREE_PX = 2
+RIM_CAP_PX = 1.5
+#: A far arc is fitted to outline points within this distance of its ellipse, after a
+#: robust first fit; fewer than :data:`RIM_MIN_POINTS` of them and the rim is not read.
+RIM_ON_PX = 2.0
+RIM_MIN_POINTS = 10
+#: A body's rim is read where it was fitted at this share of the FoVs at least.
+RIM_MIN_FITTED = 0.9
+#: The log-likelihood of a FoV: each point's residual over this effective noise (pixels;
+#: the rim's own shape error as much as the mask's), and the prior's spread of the log
+#: focal length about the typical camera's. Chosen on development sets (docs/modeling.md).
+RIM_SIGMA_PX = 0.8
+RIM_PRIOR_LOG_SPREAD = 0.35
 
-def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
+
+def estimate_focal(
+    masks: MaskSet, labels, cx: float, cy: float, curved: dict[str, float] | None = None, rims: bool = True
+) -> float:
     """Focal length (pixels, at the masks' resolution) for masks with no camera given.
 
-    A rectangle's orthogonal vanishing directions fix it where there is one. Otherwise it
-    is COLMAP's default for a camera with unknown intrinsics, 1.2 x the image's long side
-    (a long-side FoV of 45 degrees), because nothing else measured here does better:
+    A rectangle's orthogonal vanishing directions fix it where there is one. Otherwise the
+    far rims of the straight round bodies seen with their round profile
+    (:func:`rim_focal`; ``curved``: body name -> the trajectory classifier's probability
+    that its axis is curved, None: every round body counts; ``rims`` False: not read).
+    Otherwise it is COLMAP's
+    default for a camera with unknown intrinsics, 1.2 x the image's long side (a long-side
+    FoV of 45 degrees). Measured and not used (docs/modeling.md, item 8):
 
-    - the FoV whose fitted model best matches the masks' silhouette (what this did
-      before, at 17 fits per photo): over 20-80 degrees the silhouette IoU changes, by
-      0.075 in the median scene, but not in step with the truth. Its best FoV has a
-      median focal error of 43% where this default has 25%, on the 58 benchmark scenes
-      without a rectangle (``python bench/bench_focal_cue.py``);
-    - a profile and its body's far rim as two parallel circles (the rim is half an
-      ellipse and fits too loosely), and the paper's E_f, the projected normal against the
-      body's image axis (flat, so unobservable, for objects near the image centre: flat on
-      16 of 16 test scenes); see docs/modeling.md.
+    - the FoV whose fitted model best matches the masks' silhouette: over 20-80 degrees
+      the silhouette IoU changes, by 0.075 in the median scene, but not in step with the
+      truth. Its best FoV has a median focal error of 43% where the default has 25%, on
+      the 58 benchmark scenes without a rectangle (``python bench/bench_focal_cue.py``);
+    - the far rim read as a free half ellipse (it fits too loosely; :func:`rim_focal`
+      fits it as a circle on the profile's axis instead), and the paper's E_f, the
+      projected normal against the body's image axis (flat, so unobservable, for objects
+      near the image centre: flat on 16 of 16 test scenes).
     """
     rect_f = []
     for body in masks.bodies:
@@ -54,4 +98,164 @@ def estimate_focal(masks: MaskSet, labels, cx: float, cy: float) -> float:
                         rect_f.append(f)
     if rect_f:
         return float(np.median(rect_f))
-    return DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    rim = rim_focal(masks, labels, curved) if rims else None
+    return rim if rim is not None else DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+
+
+def rim_focal(masks: MaskSet, labels, curved: dict[str, float] | None = None) -> float | None:
+    """The focal length (pixels) the far rims of the photo's round bodies agree on, with the
+    typical camera's as a weak prior; None where no body's far rim could be read.
+
+    A body counts when it is round, has a round profile, and is straight by the trajectory
+    classifier (``curved[name]`` under the lower end of its unsure band; a bent tube's far
+    end is on no line with its profile). The FoVs are tried in steps of
+    :data:`RIM_FOV_STEP_DEG`, and a parabola through the likeliest and its neighbours
+    refines it. (Trying every other step first, then about the likeliest, halves the
+    time and moved generated cups' median focal error from 7.7% to 9.5%.)"""
+    fovs = np.arange(FOV_RANGE_DEG[0], FOV_RANGE_DEG[1] + 1e-9, RIM_FOV_STEP_DEG)
+    focals = 0.5 * masks.height / np.tan(np.radians(fovs) / 2)
+    total, read = np.zeros(len(fovs)), False
+    for body in masks.bodies:
+        profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
+        if not body.cls.is_cylinder or not profiles:
+            continue
+        if curved is not None and curved.get(body.name, 0.0) >= CURVED_UNSURE[0]:
+            continue
+        ll = _rim_log_likelihood(masks, body, profiles[0], focals)
+        if ll is not None:
+            total, read = total + ll, True
+    if not read:
+        return None
+    typical = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    total += np.log(focals / typical) ** 2 / (2 * RIM_PRIOR_LOG_SPREAD**2)
+    return 0.5 * masks.height / math.tan(math.radians(_parabola_min(fovs, total)) / 2)
+
+
+def _rim_log_likelihood(masks: MaskSet, body: Instance, profile: Instance, focals: np.ndarray) -> np.ndarray | None:
+    """How much less likely each focal length is than the best (its negative log, up to
+    a constant): the far arc's squared residuals over :data:`RIM_SIGMA_PX` squared, from
+    the fit with the least (:func:`_far_rim`); None where the arc is not read at
+    :data:`RIM_MIN_FITTED` of them."""
+    union = body.mask | profile.mask
+    outline = crack_points(union)
+    try:
+        cap = fit_ellipse(profile.mask, profile.source)
+    except BadInputError:
+        return None
+    free = _free_points(masks, body, profile, outline) & (np.abs(conic_distance(cap.conic, outline)) > RIM_CAP_PX)
+    fits: list[tuple[float, int] | None] = []
+    for f in focals:
+        k = Intrinsics.square(float(f), masks.width, masks.height)
+        try:
+            fits.append(_far_rim(k, tube_end_face(profile, union, k), outline, free))
+        except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            fits.append(None)
+    done = [r for r in fits if r is not None]
+    if len(done) < RIM_MIN_FITTED * len(focals):
+        return None
+    rms = np.array([max(r[0] for r in done) if r is None else r[0] for r in fits])
+    n = min(done)[1]  # the points of the best fit
+    return n * (rms**2 - rms.min() ** 2) / RIM_SIGMA_PX**2
+
+
+def _free_points(masks: MaskSet, body: Instance, profile: Instance, outline: np.ndarray) -> np.ndarray:
+    """Which outline points may be the far rim's: not within :data:`RIM_FREE_PX` of
+    another part's mask nor of the photo's border (either pixel beside a crack counts)."""
+    from scipy.ndimage import binary_dilation
+
+    others = masks.union([i for i in masks.instances if i.name not in (body.name, profile.name)])
+    near = binary_dilation(others, iterations=RIM_FREE_PX) if others.any() else others
+    h, w = near.shape
+    x0 = np.clip(np.floor(outline[:, 0] - 0.5).astype(int), 0, w - 1)
+    x1 = np.clip(np.floor(outline[:, 0]).astype(int), 0, w - 1)
+    y0 = np.clip(np.floor(outline[:, 1] - 0.5).astype(int), 0, h - 1)
+    y1 = np.clip(np.floor(outline[:, 1]).astype(int), 0, h - 1)
+    free = ~(near[y0, x0] | near[y1, x1])
+    inside = (outline[:, 0] > RIM_FREE_PX) & (outline[:, 0] < w - RIM_FREE_PX)
+    return free & inside & (outline[:, 1] > RIM_FREE_PX) & (outline[:, 1] < h - RIM_FREE_PX)
+
+
+def _far_rim(k: Intrinsics, circle: Circle3D, outline: np.ndarray, free: np.ndarray) -> tuple[float, int] | None:
+    """The far end at focal ``k``: the circle on the profile ``circle``'s axis, normal to
+    it, whose place along the axis and radius best fit the outline's far arc (the
+    ``free`` outline points beyond its projected centre, then those on it within
+    :data:`RIM_ON_PX`, three rounds). Its RMS residual (pixels, each capped at 3) and the
+    number of points; None where too few are left, where the end's tip is hidden, or
+    where the arc fitted reaches less than a quarter of the end's width to either side of
+    the tip (a side line's stretch fits many ellipses)."""
+    a = -circle.normal  # into the body
+    p0, p1 = k.project(np.array([circle.centre, circle.centre + a * circle.radius]))
+    d = (p1 - p0) / np.linalg.norm(p1 - p0)
+    across = np.array([-d[1], d[0]])
+    along = (outline - p0) @ d
+    if not free[int(np.argmax(along))]:
+        return None  # the end itself is hidden: what shows beyond is not its rim
+    tip = float(along.max())
+    width = max(float(np.ptp(outline[along > tip - 6] @ across)), 4.0)  # the end's width
+    # Start where the axis projects a third of a width inside the tip, as wide as the end.
+    ts = np.linspace(0, 50 * circle.radius, 2000)
+    ts_along = (k.project(circle.centre + np.outer(ts, a)) - p0) @ d
+    i0 = int(np.argmin(np.abs(ts_along - (tip - 0.3 * width))))
+    size0 = 0.5 * width * float((circle.centre + ts[i0] * a)[2]) / k.f
+
+    def residuals(x: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        return conic_distance(circle_conic(k, circle.centre + x[0] * a, a, size0 * math.exp(x[1])), pts)
+
+    x = np.array([ts[i0], 0.0])
+    sel = outline[(along > ts_along[i0] - 0.1 * width) & free]
+    for _ in range(3):
+        if len(sel) < RIM_MIN_POINTS:
+            return None
+        x = _robust_gauss_newton(residuals, x, np.array([circle.radius, 0.1]), sel)
+        centre2 = k.project((circle.centre + x[0] * a)[None])[0]
+        beyond = outline[(along > float((centre2 - p0) @ d)) & free]
+        if len(beyond) < RIM_MIN_POINTS:
+            return None
+        on = np.abs(residuals(x, beyond)) < RIM_ON_PX
+        sel = beyond[on] if on.sum() > RIM_MIN_POINTS else beyond
+    sides = (sel - outline[int(np.argmax(along))]) @ across
+    if sides.min() > -0.25 * width or sides.max() < 0.25 * width:
+        return None  # the arc is seen on one side of its tip only
+    r = np.minimum(np.abs(residuals(x, sel)), 3.0)
+    return float(np.sqrt(np.mean(r**2))), len(sel)
+
+
+def _robust_gauss_newton(fun, x: np.ndarray, scale: np.ndarray, pts: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """A small least-squares fit of residuals ``fun(x, pts)`` (pixels) with the soft-L1 loss
+    (each residual weighted by 1 / sqrt(1 + r^2), so that a stray point counts little),
+    forward-difference Jacobians at ``scale``-sized steps and step halving; for two
+    parameters this is several times faster than a general solver, whose set-up
+    dominates at this size."""
+
+    def cost(r: np.ndarray) -> float:
+        return float(np.sum(np.sqrt(1.0 + r * r) - 1.0))
+
+    r = fun(x, pts)
+    for _ in range(iterations):
+        h = 1e-5 * scale
+        jac = np.column_stack([(fun(x + h[i] * np.eye(len(x))[i], pts) - r) / h[i] for i in range(len(x))])
+        w = 1.0 / np.sqrt(1.0 + r * r)
+        jtj = (jac * w[:, None]).T @ jac
+        step = -np.linalg.solve(jtj + 1e-9 * np.trace(jtj) * np.eye(len(x)), (jac * w[:, None]).T @ r)
+        for _ in range(6):  # halve a step that does not lower the cost
+            r_new = fun(x + step, pts)
+            if cost(r_new) <= cost(r):
+                break
+            step = step / 2
+        else:
+            return x
+        x, r = x + step, r_new
+        if np.all(np.abs(step) < 1e-3 * scale):  # a thousandth of a radius: far under a pixel
+            break
+    return x
+
+
+def _parabola_min(x: np.ndarray, y: np.ndarray) -> float:
+    """The least of ``y`` over the evenly spaced ``x``, refined by the parabola through it
+    and its neighbours where it is inside."""
+    i = int(np.argmin(y))
+    if 0 < i < len(y) - 1:
+        den = y[i - 1] - 2 * y[i] + y[i + 1]
+        if den > 0:
+            return float(x[i] + 0.5 * (y[i - 1] - y[i + 1]) / den * (x[1] - x[0]))
+    return float(x[i])

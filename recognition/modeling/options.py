@@ -49,6 +49,13 @@ class ModelingOptions:
     ``side_tilt``: a straight round body seen from the side is tilted out of the plane
     facing the camera by as much as its round ends' arcs show
     (:func:`recognition.modeling.side_view.fit_side_view`); off, it lies in that plane.
+    ``rim_focal``: with no focal length given, the far rims of the straight round bodies
+    seen with their profile may give it (:func:`recognition.modeling.focal.rim_focal`);
+    off, a rectangle's vanishing points or the typical camera's. The network's masks
+    turn it off (``fit_mask_set(network=True)``, ``autosweep eval --masks predicted``):
+    their outlines are a few pixels off where the rim is read to a fraction of one, and
+    on the benchmark set with the network's masks it raised the median focal error from
+    22.6% to 25.8%.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
@@ -67,5 +74,6 @@ class ModelingOptions:
     occlusion: bool = True
     spout_openings: bool = True
     side_tilt: bool = True
+    rim_focal: bool = True
     review: Callable[[Part], Part] | None = None
     bend_plane: tuple[float, float, float] | None = None

@@ -39,6 +39,9 @@ __all__ = [
     "Intrinsics",
     "Rect3D",
     "circle_candidates",
+    "circle_conic",
+    "conic_distance",
+    "crack_points",
     "fit_ellipse",
     "fit_quad",
     "focal_from_quad",
@@ -118,6 +121,37 @@ def mask_outline(mask: np.ndarray) -> np.ndarray:
         return np.zeros((0, 2))
     c = max(contours, key=len)[:, 0, :].astype(float)
     return c + 0.5  # pixel centres
+
+
+def crack_points(mask: np.ndarray) -> np.ndarray:
+    """The mask's boundary (n, 2) as the midpoints of the cracks between inside and
+    outside pixels, in the pixel coordinates where pixel ``(x, y)`` spans ``[x, x + 1)``:
+    where a filled polygon's edge lies, half a pixel out from the boundary pixels'
+    centres (which :func:`mask_outline` gives). Every boundary, holes' too."""
+    mp = np.pad(mask, 1)
+    yh, xh = np.nonzero(mp[:, 1:] != mp[:, :-1])  # the crack left of column xh - 1
+    yv, xv = np.nonzero(mp[1:, :] != mp[:-1, :])  # the crack above row yv - 1
+    return np.vstack([np.column_stack([xh, yh - 0.5]), np.column_stack([xv - 0.5, yv])]).astype(float)
+
+
+def circle_conic(k: Intrinsics, centre: np.ndarray, normal: np.ndarray, radius: float) -> np.ndarray:
+    """The image conic (3, 3) of a 3D circle: the ray through pixel ``x`` meets the
+    circle's plane at ``X = x (n.c) / (n.x)``, and ``|X - c| = r`` is a quadratic form in
+    the ray, ``x^T [s^2 I - s (n c^T + c n^T) + (c.c - r^2) n n^T] x = 0`` with ``s = n.c``."""
+    s = float(normal @ centre)
+    q = s * s * np.eye(3) - s * (np.outer(normal, centre) + np.outer(centre, normal))
+    q += (float(centre @ centre) - radius * radius) * np.outer(normal, normal)
+    k_inv = np.array([[1 / k.fx, 0.0, -k.cx / k.fx], [0.0, 1 / k.fy, -k.cy / k.fy], [0.0, 0.0, 1.0]])
+    return k_inv.T @ q @ k_inv
+
+
+def conic_distance(conic: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Signed first-order (Sampson) distance in pixels of image points (n, 2) from a conic:
+    its value over its gradient's length, exact on the curve and within a small fraction
+    of a pixel near it."""
+    x = np.column_stack([pts, np.ones(len(pts))])
+    cx = x @ conic
+    return np.einsum("ij,ij->i", cx, x) / np.maximum(2.0 * np.linalg.norm(cx[:, :2], axis=1), 1e-12)
 
 
 def fit_ellipse(mask: np.ndarray, where: str) -> Ellipse:

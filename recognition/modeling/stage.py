@@ -405,7 +405,7 @@ def fit_parts(
     estimated = focal_px is None
     curved = None if classifier is None else _p_curved(classifier, masks)
     t_classify = time.perf_counter()
-    f = estimate_focal(masks, labels, cx, cy) if focal_px is None else float(focal_px) * work_scale
+    f = _working_focal(masks, labels, focal_px, work_scale, curved, options)
     t2 = time.perf_counter()
     fitted, coaxial = fit_all(
         masks,
@@ -439,6 +439,14 @@ def fit_parts(
         tuple(s.parallel for s in legs),
         tuple(s.floor for s in legs if s.floor),
     )
+
+
+def _working_focal(masks: MaskSet, labels, focal_px, work_scale: float, curved, options: ModelingOptions) -> float:
+    """The focal length at the masks' working resolution: the one given, scaled to it,
+    else estimated (:func:`~recognition.modeling.focal.estimate_focal`)."""
+    if focal_px is not None:
+        return float(focal_px) * work_scale
+    return estimate_focal(masks, labels, masks.width / 2, masks.height / 2, curved, options.rim_focal)
 
 
 def _p_curved(classifier, masks: MaskSet) -> dict[str, float]:

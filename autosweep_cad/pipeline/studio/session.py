@@ -204,6 +204,7 @@ class Session:
             focal_px=None,
             fov_deg=None,
             assign=dict(work.assign) or None,
+            network=work.scores is not None,
             cache=self._fits,
             ends=dict(work.ends) or None,
         )

@@ -1,0 +1,116 @@
+"""Benchmark: the focal length estimated from the masks (far rims, rectangles, the default).
+
+    python bench/bench_focal_rim.py [--quick]
+
+For each seeded synthetic set below (256 px, clutter included, generated in a temporary
+folder), every scene's true masks go through the modeling stage's focal estimate
+(`recognition.modeling.focal.estimate_focal`, at the stage's working resolution, with the
+trajectory classifier's curved probabilities) with no camera given, and its error is
+set against the truth and against the typical camera's default (1.2 x the long side).
+The sets marked "development" are those the far rim's constants were chosen on; the
+others were scored once the constants were set. Writes bench/results/focal_rim.json
+and prints the Markdown table quoted in docs/modeling.md. ``--quick`` takes the first
+ten scenes of each set (a smoke run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from recognition.synth.engine import SynthConfig, generate
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+#: (count, seed, families, role): the sets the far rim was developed on, then held out.
+SETS = (
+    (90, 7006, (), "development"),
+    (40, 7002, ("mug",), "development"),
+    (40, 7010, ("bottle", "vase", "can"), "development"),
+    (40, 7012, ("cup",), "development"),
+    (40, 7001, ("teapot",), "development"),
+    (40, 7011, ("bottle", "vase", "can"), "held out"),
+    (40, 7004, ("teapot",), "held out"),
+    (30, 7003, ("tap",), "held out"),
+    (90, 101, (), "the modeling benchmark's set"),
+)
+
+
+def score(scene: Path, classifier) -> dict | None:
+    """One scene's estimated and default focal errors, and which cue gave the estimate."""
+    from recognition.masks import MaskError, read_masks
+    from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, estimate_focal, rim_focal
+    from recognition.modeling.labelling import label_instances
+    from recognition.modeling.stage import WORK_PX, downsample
+
+    try:
+        masks, _ = downsample(read_masks(scene / "masks"), WORK_PX)
+    except MaskError:  # a generated instance in two regions: the modeling stage refuses it too
+        return None
+    meta = json.loads((scene / "scene.json").read_text())
+    truth = 0.5 * masks.height / math.tan(math.radians(meta["view"]["vfov_deg"]) / 2)
+    labels = label_instances(masks)
+    profiles = masks.union(masks.profiles)
+    curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
+    t = time.perf_counter()
+    f = estimate_focal(masks, labels, masks.width / 2, masks.height / 2, curved)
+    seconds = time.perf_counter() - t
+    rim = rim_focal(masks, labels, curved)
+    default = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    cue = "rim" if rim is not None and f == rim else ("default" if f == default else "rectangle")
+    return {
+        "scene": scene.name,
+        "error": abs(f / truth - 1),
+        "default_error": abs(default / truth - 1),
+        "cue": cue,
+        "seconds": seconds,
+    }
+
+
+def main() -> None:
+    from autosweep_cad.pipeline.run import trajectory_classifier
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="ten scenes a set")
+    args = ap.parse_args()
+    classifier = trajectory_classifier()
+    out = []
+    for count, seed, families, role in SETS:
+        count = min(count, 10) if args.quick else count
+        with tempfile.TemporaryDirectory() as tmp:
+            generate(SynthConfig(count=count, seed=seed, size=256, families=families), Path(tmp), progress=False)
+            rows = [r for r in (score(s, classifier) for s in sorted(Path(tmp).glob("scene_*"))) if r is not None]
+        err = [r["error"] for r in rows]
+        out.append(
+            {
+                "set": f"synth {count} --seed {seed}" + (f" --families {','.join(families)}" if families else ""),
+                "role": role,
+                "scenes": len(rows),
+                "rim_used": sum(r["cue"] == "rim" for r in rows),
+                "focal_err_median": statistics.median(err),
+                "focal_err_mean": statistics.mean(err),
+                "share_over_25pct": sum(e > 0.25 for e in err) / len(err),
+                "default_err_median": statistics.median(r["default_error"] for r in rows),
+                "seconds_mean": statistics.mean(r["seconds"] for r in rows),
+                "rows": rows,
+            }
+        )
+    if not args.quick:
+        (RESULTS / "focal_rim.json").write_text(json.dumps(out, indent=1) + "\n")
+    print("| set | role | scenes | far rim used | focal error median (default) | mean | over 25% |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for s in out:
+        print(
+            f"| `{s['set']}` | {s['role']} | {s['scenes']} | {s['rim_used']} | "
+            f"{100 * s['focal_err_median']:.1f}% ({100 * s['default_err_median']:.1f}%) | "
+            f"{100 * s['focal_err_mean']:.1f}% | {100 * s['share_over_25pct']:.0f}% |"
+        )
+
+
+if __name__ == "__main__":
+    main()
