@@ -146,10 +146,10 @@ def fit_mask_set(
     ``assign``: profile mask -> body mask pairs that override the labelling (the studio's
     "this profile belongs to that body"). ``predicted``: the masks are the network's for
     this photo, and the sizes are fitted to the photo's edges as well (:func:`photo_edges`;
-    given masks are the user's word for the outline and are fitted alone). ``network``:
-    the masks are the network's, at least in part; their outlines are a few pixels off,
-    so the focal length, when none is given, is not read from the far rims
-    (``ModelingOptions.rim_focal``). ``cache``: a
+    given masks are the user's word for the outline and are fitted alone). ``network``
+    (which ``predicted`` implies): the masks are the network's, at least in part; their
+    outlines are a few pixels off, so the focal length, when none is given, is not read
+    from the far rims (``ModelingOptions.rim_focal``). ``cache``: a
     :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's).
     ``ends``: body mask -> the pixel where its axis ends (the studio's stroked parts;
     ``fit_parts(ends=...)``)."""
@@ -163,7 +163,7 @@ def fit_mask_set(
         edges=edges,
         cache=cache,
         ends=ends,
-        options=ModelingOptions(rim_focal=not network),
+        options=ModelingOptions(rim_focal=not (network or predicted)),
     )
     return fit, source
 

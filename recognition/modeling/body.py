@@ -23,6 +23,7 @@ from recognition.modeling.planes import ends_hidden, given_plane, image_step, li
 from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Circle3D,
+    Ellipse,
     Rect3D,
     circle_candidates,
     fit_ellipse,
@@ -101,11 +102,14 @@ def _end_face(
     return rect, -rect.normal, rect.centre, 1.0, (rect.height / 2, rect.width / 2), box_len, box_taper
 
 
-def tube_end_face(profile: Instance, union: np.ndarray, k: Intrinsics) -> Circle3D:
+def tube_end_face(profile: Instance, union: np.ndarray, k: Intrinsics, ellipse: Ellipse | None = None) -> Circle3D:
     """A round body's end face: the 3D circle, of the two its profile's ellipse allows,
     whose axis into the body points, in the image, at the body's mass (its normal
-    points out of the body)."""
-    return _choose_circle(circle_candidates(fit_ellipse(profile.mask, profile.source), k), union, k)
+    points out of the body). ``ellipse``: the profile's, where the caller fitted it
+    already (the focal search tries one profile at many focal lengths)."""
+    if ellipse is None:
+        ellipse = fit_ellipse(profile.mask, profile.source)
+    return _choose_circle(circle_candidates(ellipse, k), union, k)
 
 
 #: Where a bent bar leaves its end face, its axis is read from the face's centre to the

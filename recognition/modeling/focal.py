@@ -98,13 +98,16 @@ def estimate_focal(
                         rect_f.append(f)
     if rect_f:
         return float(np.median(rect_f))
-    rim = rim_focal(masks, labels, curved) if rims else None
+    rim = rim_focal(masks, labels, curved, cx, cy) if rims else None
     return rim if rim is not None else DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
 
 
-def rim_focal(masks: MaskSet, labels, curved: dict[str, float] | None = None) -> float | None:
+def rim_focal(
+    masks: MaskSet, labels, curved: dict[str, float] | None = None, cx: float | None = None, cy: float | None = None
+) -> float | None:
     """The focal length (pixels) the far rims of the photo's round bodies agree on, with the
     typical camera's as a weak prior; None where no body's far rim could be read.
+    ``cx``, ``cy``: the principal point (default: the image centre).
 
     A body counts when it is round, has a round profile, and is straight by the trajectory
     classifier (``curved[name]`` under the lower end of its unsure band; a bent tube's far
@@ -113,7 +116,11 @@ def rim_focal(masks: MaskSet, labels, curved: dict[str, float] | None = None) ->
     refines it. (Trying every other step first, then about the likeliest, halves the
     time and moved generated cups' median focal error from 7.7% to 9.5%.)"""
     fovs = np.arange(FOV_RANGE_DEG[0], FOV_RANGE_DEG[1] + 1e-9, RIM_FOV_STEP_DEG)
-    focals = 0.5 * masks.height / np.tan(np.radians(fovs) / 2)
+    cameras = [
+        Intrinsics.square(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width, masks.height, cx, cy)
+        for fov in fovs
+    ]
+    focals = np.array([k.f for k in cameras])
     total, read = np.zeros(len(fovs)), False
     for body in masks.bodies:
         profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
@@ -121,7 +128,7 @@ def rim_focal(masks: MaskSet, labels, curved: dict[str, float] | None = None) ->
             continue
         if curved is not None and curved.get(body.name, 0.0) >= CURVED_UNSURE[0]:
             continue
-        ll = _rim_log_likelihood(masks, body, profiles[0], focals)
+        ll = _rim_log_likelihood(masks, body, profiles[0], cameras)
         if ll is not None:
             total, read = total + ll, True
     if not read:
@@ -131,8 +138,10 @@ def rim_focal(masks: MaskSet, labels, curved: dict[str, float] | None = None) ->
     return 0.5 * masks.height / math.tan(math.radians(_parabola_min(fovs, total)) / 2)
 
 
-def _rim_log_likelihood(masks: MaskSet, body: Instance, profile: Instance, focals: np.ndarray) -> np.ndarray | None:
-    """How much less likely each focal length is than the best (its negative log, up to
+def _rim_log_likelihood(
+    masks: MaskSet, body: Instance, profile: Instance, cameras: list[Intrinsics]
+) -> np.ndarray | None:
+    """How much less likely each camera's focal length is than the best (its negative log, up to
     a constant): the far arc's squared residuals over :data:`RIM_SIGMA_PX` squared, from
     the fit with the least (:func:`_far_rim`); None where the arc is not read at
     :data:`RIM_MIN_FITTED` of them."""
@@ -144,16 +153,16 @@ def _rim_log_likelihood(masks: MaskSet, body: Instance, profile: Instance, focal
         return None
     free = _free_points(masks, body, profile, outline) & (np.abs(conic_distance(cap.conic, outline)) > RIM_CAP_PX)
     fits: list[tuple[float, int] | None] = []
-    for f in focals:
-        k = Intrinsics.square(float(f), masks.width, masks.height)
+    for k in cameras:
         try:
-            fits.append(_far_rim(k, tube_end_face(profile, union, k), outline, free))
+            fits.append(_far_rim(k, tube_end_face(profile, union, k, cap), outline, free))
         except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
             fits.append(None)
     done = [r for r in fits if r is not None]
-    if len(done) < RIM_MIN_FITTED * len(focals):
+    if len(done) < RIM_MIN_FITTED * len(cameras):
         return None
-    rms = np.array([max(r[0] for r in done) if r is None else r[0] for r in fits])
+    worst = max(r[0] for r in done)
+    rms = np.array([worst if r is None else r[0] for r in fits])
     n = min(done)[1]  # the points of the best fit
     return n * (rms**2 - rms.min() ** 2) / RIM_SIGMA_PX**2
 
@@ -188,9 +197,10 @@ def _far_rim(k: Intrinsics, circle: Circle3D, outline: np.ndarray, free: np.ndar
     d = (p1 - p0) / np.linalg.norm(p1 - p0)
     across = np.array([-d[1], d[0]])
     along = (outline - p0) @ d
-    if not free[int(np.argmax(along))]:
+    i_tip = int(np.argmax(along))
+    if not free[i_tip]:
         return None  # the end itself is hidden: what shows beyond is not its rim
-    tip = float(along.max())
+    tip = float(along[i_tip])
     width = max(float(np.ptp(outline[along > tip - 6] @ across)), 4.0)  # the end's width
     # Start where the axis projects a third of a width inside the tip, as wide as the end.
     ts = np.linspace(0, 50 * circle.radius, 2000)
@@ -213,7 +223,7 @@ def _far_rim(k: Intrinsics, circle: Circle3D, outline: np.ndarray, free: np.ndar
             return None
         on = np.abs(residuals(x, beyond)) < RIM_ON_PX
         sel = beyond[on] if on.sum() > RIM_MIN_POINTS else beyond
-    sides = (sel - outline[int(np.argmax(along))]) @ across
+    sides = (sel - outline[i_tip]) @ across
     if sides.min() > -0.25 * width or sides.max() < 0.25 * width:
         return None  # the arc is seen on one side of its tip only
     r = np.minimum(np.abs(residuals(x, sel)), 3.0)
