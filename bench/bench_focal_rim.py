@@ -41,10 +41,11 @@ SETS = (
 )
 
 
-def score(scene: Path, classifier) -> dict | None:
-    """One scene's estimated and default focal errors, and which cue gave the estimate."""
+def scene_masks(scene: Path, classifier):
+    """A generated scene's true masks at the stage's working resolution, their labels,
+    the classifier's curved probabilities and the true focal length (pixels there); None
+    where the stage would refuse the masks."""
     from recognition.masks import MaskError, read_masks
-    from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, estimate_focal, rim_focal
     from recognition.modeling.labelling import label_instances
     from recognition.modeling.stage import WORK_PX, downsample
 
@@ -54,11 +55,22 @@ def score(scene: Path, classifier) -> dict | None:
         return None
     meta = json.loads((scene / "scene.json").read_text())
     truth = 0.5 * masks.height / math.tan(math.radians(meta["view"]["vfov_deg"]) / 2)
-    labels = label_instances(masks)
     profiles = masks.union(masks.profiles)
     curved = {b.name: classifier.p_curved(b.mask, profiles) for b in masks.bodies}
+    return masks, label_instances(masks), curved, truth
+
+
+def score(scene: Path, classifier) -> dict | None:
+    """One scene's estimated and default focal errors, and which cue gave the estimate."""
+    from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, estimate_focal, rim_focal
+
+    loaded = scene_masks(scene, classifier)
+    if loaded is None:
+        return None
+    masks, labels, curved, truth = loaded
     t = time.perf_counter()
-    f = estimate_focal(masks, labels, masks.width / 2, masks.height / 2, curved)
+    # The rims against what came before them; the boxes' outlines are bench_focal_box's.
+    f = estimate_focal(masks, labels, masks.width / 2, masks.height / 2, curved, boxes=False)
     seconds = time.perf_counter() - t
     rim = rim_focal(masks, labels, curved)
     default = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)

@@ -152,8 +152,8 @@ def _score(
             row["mask_iou"] = {
                 c: mask_iou(masks.union(masks.of(c)), given.union(given.of(c))) for c in MaskClass if given.of(c)
             }
-        # The network's outlines are too rough for the far rims (ModelingOptions.rim_focal).
-        options = ModelingOptions(rim_focal=cfg.masks != "predicted")
+        # The network's outlines are too rough for the far rims (ModelingOptions.for_masks).
+        options = ModelingOptions.for_masks(cfg.masks == "predicted")
         res = model_from_masks(masks, focal_px=focal, classifier=trajectory_classifier(), options=options)
     except AutosweepError as err:
         return {**row, "status": "no_part" if err.exit_code == 3 else "error", "message": str(err)}

@@ -149,7 +149,7 @@ def fit_mask_set(
     given masks are the user's word for the outline and are fitted alone). ``network``
     (which ``predicted`` implies): the masks are the network's, at least in part; their
     outlines are a few pixels off, so the focal length, when none is given, is not read
-    from the far rims (``ModelingOptions.rim_focal``). ``cache``: a
+    from the far rims or a box's outline (``ModelingOptions.for_masks``). ``cache``: a
     :class:`~recognition.modeling.fit_cache.FitCache` of per-body fits (the studio's).
     ``ends``: body mask -> the pixel where its axis ends (the studio's stroked parts;
     ``fit_parts(ends=...)``)."""
@@ -163,7 +163,7 @@ def fit_mask_set(
         edges=edges,
         cache=cache,
         ends=ends,
-        options=ModelingOptions(rim_focal=not (network or predicted)),
+        options=ModelingOptions.for_masks(network or predicted),
     )
     return fit, source
 

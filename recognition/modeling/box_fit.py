@@ -10,7 +10,7 @@ its far end's scale so that the projected box outlines the masks.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,7 +27,16 @@ from recognition.modeling.profile_fit import (
     rodrigues,
 )
 
-__all__ = ["BOX_FIT_PX", "BOX_LOG_TAPER", "BOX_STARTS", "N_PARAMS", "SCREEN_NFEV", "fit_box"]
+__all__ = [
+    "ACROSS_NFEV",
+    "BOX_FIT_PX",
+    "BOX_LOG_TAPER",
+    "BOX_STARTS",
+    "N_PARAMS",
+    "SCREEN_NFEV",
+    "box_residuals_across",
+    "fit_box",
+]
 
 #: The box fit works on the masks at this resolution at most (long side of their crop).
 BOX_FIT_PX = 128
@@ -39,6 +48,9 @@ BOX_LOG_TAPER = (-math.log(4.0), math.log(4.0))
 #: the best of them is then fitted to convergence.
 BOX_STARTS = 3
 SCREEN_NFEV = 8
+#: Across trial cameras (:func:`box_residuals_across`) each camera's fit is this short a
+#: descent from its neighbour's.
+ACROSS_NFEV = 8
 
 
 def _rect_is_sane(rect: Rect3D, quad: np.ndarray, k: Intrinsics) -> bool:
@@ -61,26 +73,28 @@ def _outline_residuals(poly: np.ndarray, outline: np.ndarray, dist: np.ndarray, 
     outline's distance transform (``dist``, sampled at half pixels) read along the
     polygon, and each outline point's distance to the polygon. Smooth in the polygon's
     corners, unlike an IoU."""
-    seg_a = poly
+    # Written out per coordinate (the same sums, bit for bit): at these sizes numpy's
+    # per-call overhead is most of the cost, and the box fit calls this most.
     d = np.concatenate([poly[1:], poly[:1]]) - poly
-    lengths = np.sqrt((d * d).sum(1))
+    dx, dy = d[:, 0], d[:, 1]
+    lengths = np.sqrt(dx * dx + dy * dy)
     cum = np.concatenate([[0.0], np.cumsum(lengths)])
     t = np.arange(n_samples) * (cum[-1] / n_samples)
     j = np.minimum(np.searchsorted(cum, t, side="right") - 1, len(poly) - 1)
     frac = (t - cum[j]) / np.maximum(lengths[j], 1e-12)
-    on_poly = seg_a[j] + frac[:, None] * d[j]
+    on_poly = poly[j] + frac[:, None] * d[j]
     h, w = dist.shape
-    x = np.clip(2 * on_poly[:, 0], 0, w - 1.001)  # ``dist`` is sampled at half pixels
-    y = np.clip(2 * on_poly[:, 1], 0, h - 1.001)
+    x = np.minimum(np.maximum(2 * on_poly[:, 0], 0), w - 1.001)  # ``dist`` is sampled at half pixels
+    y = np.minimum(np.maximum(2 * on_poly[:, 1], 0), h - 1.001)
     xi, yi = x.astype(int), y.astype(int)
     fx, fy = x - xi, y - yi
-    fwd = (dist[yi, xi] * (1 - fx) + dist[yi, xi + 1] * fx) * (1 - fy) + (
-        dist[yi + 1, xi] * (1 - fx) + dist[yi + 1, xi + 1] * fx
-    ) * fy
-    wv = outline[:, None, :] - seg_a[None]
-    tt = np.clip((wv * d[None]).sum(-1) / np.maximum(lengths * lengths, 1e-12)[None], 0, 1)
-    gap = wv - tt[..., None] * d[None]
-    bwd = np.sqrt((gap * gap).sum(-1).min(axis=1))
+    flat, at = dist.ravel(), yi * w + xi
+    fwd = (flat[at] * (1 - fx) + flat[at + 1] * fx) * (1 - fy) + (flat[at + w] * (1 - fx) + flat[at + w + 1] * fx) * fy
+    wx = outline[:, 0:1] - poly[None, :, 0]
+    wy = outline[:, 1:2] - poly[None, :, 1]
+    tt = np.minimum(np.maximum((wx * dx + wy * dy) / np.maximum(lengths * lengths, 1e-12), 0), 1)
+    gx, gy = wx - tt * dx, wy - tt * dy
+    bwd = np.sqrt((gx * gx + gy * gy).min(axis=1))
     return np.concatenate([fwd / math.sqrt(len(fwd)), bwd / math.sqrt(len(bwd))])
 
 
@@ -336,6 +350,61 @@ def _best_descent(target: _BoxTarget, scored: list[tuple[float, tuple]], side: f
     return best_x, best_args
 
 
+def _fit_from_starts(target: _BoxTarget, quad: np.ndarray, profile: np.ndarray, union: np.ndarray, depth: float):
+    """The best parameters and start for ``target`` (:func:`fit_box`'s search), and the
+    scale ``side`` of its centre shift."""
+    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 2.0)
+    scored = [
+        (target.cost(np.zeros(N_PARAMS), *args), args)
+        for args in _start_args(quad, profile, union, target.k, depth, side)
+    ]
+    scored.sort(key=lambda t: t[0])
+    return (*_best_descent(target, scored, side), side)
+
+
+def box_residuals_across(
+    quad: np.ndarray,
+    profile: np.ndarray,
+    union: np.ndarray,
+    cameras: list[Intrinsics],
+    start: int,
+    margin: float = math.inf,
+) -> np.ndarray:
+    """The box fit's sum of squared residuals (:meth:`_BoxTarget.residuals`, crop pixels
+    squared) at each of ``cameras``, which differ in their focal length only.
+
+    The box is fitted in full at ``cameras[start]``; each camera beyond it, outwards
+    either way, starts from its neighbour's fit for a descent of :data:`ACROSS_NFEV`
+    evaluations. Fitted afresh at each camera, the boxes jump between local minima and
+    the residuals with them; carried along, they change smoothly with the focal length,
+    and where the box's far end shows, they are least near the true one (its edges run
+    to the end face's vanishing points, which fix the focal length with the face's right
+    angles). Once a camera's residual exceeds the least so far by ``margin``, the cameras
+    beyond it that way are not fitted and get its residual. Raises BadInputError on a
+    body too small to fit."""
+    target = _BoxTarget.of(profile, union, cameras[start], REFERENCE_DEPTH)
+    x0, args, side = _fit_from_starts(target, quad, profile, union, REFERENCE_DEPTH)
+    x_scale = np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1])
+    out = np.empty(len(cameras))
+    out[start] = float(np.sum(target.residuals(x0, *args) ** 2))
+    least = out[start]
+    for step in (1, -1):  # outwards, each way
+        x, i = x0, start + step
+        while 0 <= i < len(cameras):
+            at = replace(target, k=cameras[i])  # the masks' crop is the same at every camera
+            x = _descend(at, x, args, ACROSS_NFEV, x_scale)
+            out[i] = float(np.sum(at.residuals(x, *args) ** 2))
+            least = min(least, out[i])
+            if out[i] > least + margin:  # the rest that way is no likelier: not fitted
+                if step > 0:
+                    out[i + 1 :] = out[i]
+                else:
+                    out[:i] = out[i]
+                break
+            i += step
+    return out
+
+
 def fit_box(
     quad: np.ndarray, profile: np.ndarray, union: np.ndarray, k: Intrinsics, depth: float = REFERENCE_DEPTH
 ) -> tuple[Rect3D, float, float]:
@@ -357,11 +426,6 @@ def fit_box(
     Returns the rectangle, the box's length (same units) and the far end's scale.
     """
     target = _BoxTarget.of(profile, union, k, depth)
-    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 2.0)
-    scored = [
-        (target.cost(np.zeros(N_PARAMS), *args), args) for args in _start_args(quad, profile, union, k, depth, side)
-    ]
-    scored.sort(key=lambda t: t[0])
-    best_x, best_args = _best_descent(target, scored, side)
+    best_x, best_args, _ = _fit_from_starts(target, quad, profile, union, depth)
     c, u, v, _, w, h, length, taper = _box_pose(best_x, k, *best_args)
     return Rect3D(c, u, v, float(w), float(h)), float(length), float(taper)

@@ -25,6 +25,7 @@ from autosweep_cad.errors import BadInputError
 from autosweep_cad.graph.camera import Intrinsics
 from recognition.masks import Instance, MaskSet
 from recognition.modeling.body import CURVED_UNSURE, tube_end_face
+from recognition.modeling.box_fit import box_residuals_across
 from recognition.modeling.profile_fit import (
     Circle3D,
     circle_conic,
@@ -42,8 +43,8 @@ FOV_RANGE_DEG = (20.0, 80.0)
 #: for unknown intrinsics (a long-side FoV of 45 degrees).
 DEFAULT_FOCAL_PER_SIDE = 1.2
 
-#: The far rims are compared at vertical FoVs across :data:`FOV_RANGE_DEG` in these steps.
-RIM_FOV_STEP_DEG = 2.0
+#: The far rims and the boxes are compared at vertical FoVs across :data:`FOV_RANGE_DEG` in these steps.
+FOV_STEP_DEG = 2.0
 #: Outline points this near another part's mask or the photo's border are not the far
 #: rim's (what hides it, or a cut), nor are those this near the profile's own ellipse
 #: (seen steeply, a cup's outline below its rim is the rim).
@@ -59,21 +60,35 @@ RIM_MIN_FITTED = 0.9
 #: the rim's own shape error as much as the mask's), and the prior's spread of the log
 #: focal length about the typical camera's. Chosen on development sets (docs/modeling.md).
 RIM_SIGMA_PX = 0.8
-RIM_PRIOR_LOG_SPREAD = 0.35
+PRIOR_LOG_SPREAD = 0.35
+#: A box's squared outline residuals (crop pixels squared, summed as
+#: :func:`recognition.modeling.box_fit.box_residuals_across` gives them) to a negative
+#: log-likelihood. Chosen on development sets (docs/modeling.md).
+BOX_LL_WEIGHT = 100.0
+#: A box is not fitted at FoVs beyond one whose negative log-likelihood exceeds the
+#: least by this much (their likelihood is negligible).
+BOX_GIVE_UP = 30.0
 
 
 def estimate_focal(
-    masks: MaskSet, labels, cx: float, cy: float, curved: dict[str, float] | None = None, rims: bool = True
+    masks: MaskSet,
+    labels,
+    cx: float,
+    cy: float,
+    curved: dict[str, float] | None = None,
+    rims: bool = True,
+    boxes: bool = True,
 ) -> float:
     """Focal length (pixels, at the masks' resolution) for masks with no camera given.
 
-    A rectangle's orthogonal vanishing directions fix it where there is one. Otherwise the
-    far rims of the straight round bodies seen with their round profile
-    (:func:`rim_focal`; ``curved``: body name -> the trajectory classifier's probability
-    that its axis is curved, None: every round body counts; ``rims`` False: not read).
-    Otherwise it is COLMAP's
-    default for a camera with unknown intrinsics, 1.2 x the image's long side (a long-side
-    FoV of 45 degrees). Measured and not used (docs/modeling.md, item 8):
+    The likeliest over trial FoVs (:func:`_likeliest`) of what the straight bodies seen
+    with their profile say: a box's whole outline (:func:`box_focal`; ``boxes``), and a
+    round body's far rim (:func:`rim_focal`; ``rims``). ``curved``: body name -> the
+    trajectory classifier's probability that its axis is curved (None: every body counts).
+    Where neither is read, a rectangle's vanishing points (a bent bar's end face); with
+    ``boxes`` off, as before the boxes' outlines, those come first. Otherwise
+    it is COLMAP's default for a camera with unknown intrinsics, 1.2 x the image's long
+    side (a long-side FoV of 45 degrees). Measured and not used (docs/modeling.md, item 8):
 
     - the FoV whose fitted model best matches the masks' silhouette: over 20-80 degrees
       the silhouette IoU changes, by 0.075 in the median scene, but not in step with the
@@ -82,24 +97,126 @@ def estimate_focal(
     - the far rim read as a free half ellipse (it fits too loosely; :func:`rim_focal`
       fits it as a circle on the profile's axis instead), and the paper's E_f, the
       projected normal against the body's image axis (flat, so unobservable, for objects
-      near the image centre: flat on 16 of 16 test scenes).
+      near the image centre: flat on 16 of 16 test scenes);
+    - a box's own fit with the focal length a tenth parameter: its median error was
+      below the vanishing points' but its tail far longer (boxes flat in the focal length
+      wander off); the continuation over trial FoVs of :func:`box_focal` keeps both short.
     """
+    vanishing = _vanishing_focal(masks, labels, cx, cy)
+    if not boxes and vanishing is not None:
+        return vanishing  # as before the boxes' outlines: the end faces' vanishing points first
+    fovs, cameras = _trial_cameras(masks, cx, cy)
+    terms = (_box_terms(masks, labels, curved, cameras) if boxes else []) + (
+        _rim_terms(masks, labels, curved, cameras) if rims else []
+    )
+    if terms:
+        return _likeliest(masks, fovs, cameras, terms)
+    if vanishing is not None:
+        return vanishing
+    return DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+
+
+def _vanishing_focal(masks: MaskSet, labels, cx: float, cy: float) -> float | None:
+    """The median focal length the rectangle profiles' vanishing points give, where any do."""
     rect_f = []
     for body in masks.bodies:
         for p in labels.profiles_of[body.name]:
             if not p.cls.is_cylinder:
-                try:
-                    f = focal_from_quad(fit_quad(p.mask, p.source), cx, cy)
-                except BadInputError:
-                    f = None
+                f = _quad_focal(p, cx, cy, masks.height)
                 if f is not None:
-                    fov = 2 * math.degrees(math.atan(0.5 * masks.height / f))
-                    if FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1]:
-                        rect_f.append(f)
-    if rect_f:
-        return float(np.median(rect_f))
-    rim = rim_focal(masks, labels, curved, cx, cy) if rims else None
-    return rim if rim is not None else DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+                    rect_f.append(f)
+    return float(np.median(rect_f)) if rect_f else None
+
+
+def _quad_focal(profile: Instance, cx: float, cy: float, height: int) -> float | None:
+    """The focal length a rectangle profile's vanishing points give, where it is within
+    :data:`FOV_RANGE_DEG`."""
+    try:
+        f = focal_from_quad(fit_quad(profile.mask, profile.source), cx, cy)
+    except BadInputError:
+        return None
+    if f is None:
+        return None
+    fov = 2 * math.degrees(math.atan(0.5 * height / f))
+    return f if FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1] else None
+
+
+def _trial_cameras(masks: MaskSet, cx: float, cy: float) -> tuple[np.ndarray, list[Intrinsics]]:
+    """The vertical FoVs across :data:`FOV_RANGE_DEG` in steps of :data:`FOV_STEP_DEG`,
+    and their cameras."""
+    fovs = np.arange(FOV_RANGE_DEG[0], FOV_RANGE_DEG[1] + 1e-9, FOV_STEP_DEG)
+    cameras = [
+        Intrinsics.square(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width, masks.height, cx, cy)
+        for fov in fovs
+    ]
+    return fovs, cameras
+
+
+def _likeliest(masks: MaskSet, fovs: np.ndarray, cameras: list[Intrinsics], terms: list[np.ndarray]) -> float:
+    """The focal length (pixels) at which the bodies' negative log-likelihoods ``terms``
+    (one per body, over ``cameras``) and the prior about the typical camera sum least, a
+    parabola refining the best FoV."""
+    focals = np.array([k.f for k in cameras])
+    typical = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    total = np.sum(terms, axis=0) + np.log(focals / typical) ** 2 / (2 * PRIOR_LOG_SPREAD**2)
+    return 0.5 * masks.height / math.tan(math.radians(_parabola_min(fovs, total)) / 2)
+
+
+def _straight(body: Instance, curved: dict[str, float] | None) -> bool:
+    """Whether the trajectory classifier (where there is one) calls the body straight."""
+    return curved is None or curved.get(body.name, 0.0) < CURVED_UNSURE[0]
+
+
+def box_focal(
+    masks: MaskSet, labels, curved: dict[str, float] | None = None, cx: float | None = None, cy: float | None = None
+) -> float | None:
+    """The focal length (pixels) the photo's straight boxes seen with their end face agree
+    on, with the typical camera's as a weak prior; None where no box could be fitted.
+
+    At each trial FoV the box is fitted to its face's and body's masks as the modeling
+    stage fits it (:func:`recognition.modeling.box_fit.fit_box`), carried from one FoV to
+    the next (:func:`recognition.modeling.box_fit.box_residuals_across`), and its
+    squared outline residuals, times :data:`BOX_LL_WEIGHT`, are the negative
+    log-likelihood. A box's edges run to its faces' vanishing points, and its far end's
+    to the same ones as its near end's: the outline holds the vanishing points' cue with
+    more of the box behind it than the end face's four corners."""
+    fovs, cameras = _trial_cameras(masks, masks.width / 2 if cx is None else cx, masks.height / 2 if cy is None else cy)
+    terms = _box_terms(masks, labels, curved, cameras)
+    return _likeliest(masks, fovs, cameras, terms) if terms else None
+
+
+def _box_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
+    """Each straight box's negative log-likelihood over ``cameras`` (:func:`box_focal`),
+    carried from the camera nearest its end face's vanishing-point focal length (or the
+    typical camera's)."""
+    focals = np.array([k.f for k in cameras])
+    k0 = cameras[0]
+    typical = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    terms = []
+    for body in masks.bodies:
+        profiles = [p for p in labels.profiles_of[body.name] if not p.cls.is_cylinder]
+        if body.cls.is_cylinder or not profiles or not _straight(body, curved):
+            continue
+        p = profiles[0]
+        f0 = _quad_focal(p, k0.cx, k0.cy, masks.height) or typical
+        try:
+            quad = fit_quad(p.mask, p.source)
+            res = box_residuals_across(
+                quad,
+                p.mask,
+                body.mask | p.mask,
+                cameras,
+                int(np.argmin(np.abs(focals - f0))),
+                BOX_GIVE_UP / BOX_LL_WEIGHT,
+            )
+        except BadInputError:
+            continue
+        if int(np.argmin(res)) in (0, len(res) - 1):
+            # Least at an end of the range: the taper stands in for the perspective (a
+            # frustum seen nearly head-on), and the outline does not tell the focal length.
+            continue
+        terms.append(BOX_LL_WEIGHT * (res - res.min()))
+    return terms
 
 
 def rim_focal(
@@ -112,30 +229,25 @@ def rim_focal(
     A body counts when it is round, has a round profile, and is straight by the trajectory
     classifier (``curved[name]`` under the lower end of its unsure band; a bent tube's far
     end is on no line with its profile). The FoVs are tried in steps of
-    :data:`RIM_FOV_STEP_DEG`, and a parabola through the likeliest and its neighbours
+    :data:`FOV_STEP_DEG`, and a parabola through the likeliest and its neighbours
     refines it. (Trying every other step first, then about the likeliest, halves the
     time and moved generated cups' median focal error from 7.7% to 9.5%.)"""
-    fovs = np.arange(FOV_RANGE_DEG[0], FOV_RANGE_DEG[1] + 1e-9, RIM_FOV_STEP_DEG)
-    cameras = [
-        Intrinsics.square(0.5 * masks.height / math.tan(math.radians(fov) / 2), masks.width, masks.height, cx, cy)
-        for fov in fovs
-    ]
-    focals = np.array([k.f for k in cameras])
-    total, read = np.zeros(len(fovs)), False
+    fovs, cameras = _trial_cameras(masks, masks.width / 2 if cx is None else cx, masks.height / 2 if cy is None else cy)
+    terms = _rim_terms(masks, labels, curved, cameras)
+    return _likeliest(masks, fovs, cameras, terms) if terms else None
+
+
+def _rim_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
+    """Each straight round body's far-rim negative log-likelihood over ``cameras``."""
+    terms = []
     for body in masks.bodies:
         profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
-        if not body.cls.is_cylinder or not profiles:
-            continue
-        if curved is not None and curved.get(body.name, 0.0) >= CURVED_UNSURE[0]:
+        if not body.cls.is_cylinder or not profiles or not _straight(body, curved):
             continue
         ll = _rim_log_likelihood(masks, body, profiles[0], cameras)
         if ll is not None:
-            total, read = total + ll, True
-    if not read:
-        return None
-    typical = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
-    total += np.log(focals / typical) ** 2 / (2 * RIM_PRIOR_LOG_SPREAD**2)
-    return 0.5 * masks.height / math.tan(math.radians(_parabola_min(fovs, total)) / 2)
+            terms.append(ll)
+    return terms
 
 
 def _rim_log_likelihood(

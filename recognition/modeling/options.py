@@ -56,6 +56,11 @@ class ModelingOptions:
     their outlines are a few pixels off where the rim is read to a fraction of one, and
     on the benchmark set with the network's masks it raised the median focal error from
     22.6% to 25.8%.
+    ``box_focal``: with no focal length given, the straight boxes seen with their end
+    face may give it from their whole outline, fitted at each trial FoV
+    (:func:`recognition.modeling.focal.box_focal`); off, their end faces' vanishing
+    points. The network's masks turn it off too (:meth:`for_masks`): it was measured on
+    true masks only, and the previous release's vanishing points are kept there.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one
@@ -75,5 +80,13 @@ class ModelingOptions:
     spout_openings: bool = True
     side_tilt: bool = True
     rim_focal: bool = True
+    box_focal: bool = True
     review: Callable[[Part], Part] | None = None
     bend_plane: tuple[float, float, float] | None = None
+
+    @classmethod
+    def for_masks(cls, network: bool) -> ModelingOptions:
+        """The stage as it runs on the user's or true masks, or (``network``) on masks the
+        network predicted at least in part: no focal length read from fine outline cues
+        (``rim_focal``, ``box_focal``) there."""
+        return cls(rim_focal=not network, box_focal=not network)

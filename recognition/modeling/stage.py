@@ -446,7 +446,9 @@ def _working_focal(masks: MaskSet, labels, focal_px, work_scale: float, curved, 
     else estimated (:func:`~recognition.modeling.focal.estimate_focal`)."""
     if focal_px is not None:
         return float(focal_px) * work_scale
-    return estimate_focal(masks, labels, masks.width / 2, masks.height / 2, curved, options.rim_focal)
+    return estimate_focal(
+        masks, labels, masks.width / 2, masks.height / 2, curved, options.rim_focal, options.box_focal
+    )
 
 
 def _p_curved(classifier, masks: MaskSet) -> dict[str, float]:
