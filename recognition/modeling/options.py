@@ -59,8 +59,9 @@ class ModelingOptions:
     ``box_focal``: with no focal length given, the straight boxes seen with their end
     face may give it from their whole outline, fitted at each trial FoV
     (:func:`recognition.modeling.focal.box_focal`); off, their end faces' vanishing
-    points. The network's masks turn it off too (:meth:`for_masks`): it was measured on
-    true masks only, and the previous release's vanishing points are kept there.
+    points. The network's masks turn it off too (:meth:`for_masks`): on the benchmark
+    set with the network's masks it raised the median 3D error from 5.82% to 5.96%
+    (boxes 4.76% to 5.94%), and the previous release's vanishing points are kept there.
     ``review``: called on each part once its sweep is valid, before the graph's rules
     judge it; what it returns is modeled instead (a test injects a broken part here).
     ``bend_plane``: a diagnostic, not a switch: the normal (camera frame) of the one

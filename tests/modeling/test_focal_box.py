@@ -123,8 +123,9 @@ def test_generated_boxes_get_their_focal_length_within_ten_percent(tmp_path):
 
 
 def test_the_networks_masks_keep_the_vanishing_points():
-    # Measured on true masks only: from the network's masks the focal length is what the
-    # previous release gave (the end face's vanishing points, else the default).
+    # On the network's masks the outlines made the benchmark's 3D error worse: from them
+    # the focal length is what the previous release gave (the end face's vanishing
+    # points, else the default).
     from recognition.modeling import ModelingOptions
     from recognition.modeling.stage import fit_parts
 
