@@ -18,13 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
-from bench_focal_rim import scene_masks
-
-from recognition.synth.engine import SynthConfig, generate
+from bench_focal_rim import scene_masks, scored_sets
 
 RESULTS = Path(__file__).resolve().parent / "results"
 BOXES = ("box", "book", "fridge", "tapered_block")
@@ -56,23 +53,12 @@ def score(scene: Path, classifier) -> dict | None:
 
 
 def main() -> None:
-    from autosweep_cad.pipeline.run import trajectory_classifier
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="ten scenes a set")
     args = ap.parse_args()
-    classifier = trajectory_classifier()
     out = []
-    for count, seed, families, role in SETS:
-        count = min(count, 10) if args.quick else count
-        with tempfile.TemporaryDirectory() as tmp:
-            generate(SynthConfig(count=count, seed=seed, size=256, families=families), Path(tmp), progress=False)
-            rows = [r for r in (score(s, classifier) for s in sorted(Path(tmp).glob("scene_*"))) if r is not None]
-        entry: dict = {
-            "set": f"synth {count} --seed {seed}" + (f" --families {','.join(families)}" if families else ""),
-            "role": role,
-            "scenes": len(rows),
-        }
+    for name, role, rows in scored_sets(SETS, score, args.quick):
+        entry: dict = {"set": name, "role": role, "scenes": len(rows)}
         for key in ("boxes", "before"):
             err = [r[f"{key}_error"] for r in rows]
             entry[key] = {

@@ -84,23 +84,31 @@ def score(scene: Path, classifier) -> dict | None:
     }
 
 
-def main() -> None:
+def scored_sets(sets, score, quick: bool):
+    """Each set of ``sets`` (count, seed, families, role) generated in a temporary folder
+    and every scene scored by ``score(scene, classifier)`` (None: left out): yields the
+    set's command line, its role and the rows. ``quick``: ten scenes a set."""
     from autosweep_cad.pipeline.run import trajectory_classifier
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="ten scenes a set")
-    args = ap.parse_args()
     classifier = trajectory_classifier()
-    out = []
-    for count, seed, families, role in SETS:
-        count = min(count, 10) if args.quick else count
+    for count, seed, families, role in sets:
+        count = min(count, 10) if quick else count
         with tempfile.TemporaryDirectory() as tmp:
             generate(SynthConfig(count=count, seed=seed, size=256, families=families), Path(tmp), progress=False)
             rows = [r for r in (score(s, classifier) for s in sorted(Path(tmp).glob("scene_*"))) if r is not None]
+        yield f"synth {count} --seed {seed}" + (f" --families {','.join(families)}" if families else ""), role, rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="ten scenes a set")
+    args = ap.parse_args()
+    out = []
+    for name, role, rows in scored_sets(SETS, score, args.quick):
         err = [r["error"] for r in rows]
         out.append(
             {
-                "set": f"synth {count} --seed {seed}" + (f" --families {','.join(families)}" if families else ""),
+                "set": name,
                 "role": role,
                 "scenes": len(rows),
                 "rim_used": sum(r["cue"] == "rim" for r in rows),
