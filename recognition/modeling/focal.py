@@ -1,6 +1,12 @@
-"""The focal length when neither the user nor EXIF gives it (docs/modeling.md item 8): a
-rectangle's vanishing points where they are finite, else the far rims of round bodies
-seen with their profile, else a typical camera's.
+"""The focal length when neither the user nor EXIF gives it (docs/modeling.md item 8): the
+likeliest FoV by the outlines of the straight boxes and the far rims of the round bodies
+seen with their profile, else a rectangle's vanishing points where they are finite, else a
+typical camera's.
+
+**The box's outline** (:func:`box_focal`). A box's edges run to its end face's vanishing
+points, its far end's as well as its near end's, so the box fitted at each trial FoV
+(:func:`recognition.modeling.box_fit.box_residuals_across`) fits its outline best near the
+true one: the vanishing points' cue with more of the box behind it than four corners.
 
 **The far rim** (two parallel circles, beyond the paper, whose E_f is flat near the image
 centre). A round body's profile and its far end are circles on one axis. At a trial focal

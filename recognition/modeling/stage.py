@@ -7,12 +7,13 @@
 5. Profile-less bodies (handles) are lifted onto their parent's axis plane; elongated
    ones with nothing to attach to are modeled as seen from the side.
 
-The focal length, when not given, comes from a rectangle's vanishing points where they
-are finite, and is otherwise a typical camera's (:func:`estimate_focal` says why). The
-result is
-placed in the part graph's world frame: Z along the first body's outward profile normal
-(up for an object seen from above its top), base on the XY plane, scaled so the largest
-dimension is ``size_mm``.
+The focal length, when not given, comes from the boxes' outlines and the round bodies'
+far rims (on given masks), else a rectangle's vanishing points where they are finite,
+and is otherwise a typical camera's
+(:func:`~recognition.modeling.focal.estimate_focal` says why). The result is placed in
+the part graph's world frame: Z along the first body's outward profile normal (up for an
+object seen from above its top), base on the XY plane, scaled so the largest dimension
+is ``size_mm``.
 """
 
 from __future__ import annotations
