@@ -331,12 +331,18 @@ def _descend(target: _BoxTarget, x0: np.ndarray, args: tuple, nfev: int, x_scale
     ).x
 
 
+def _x_scale(side: float) -> np.ndarray:
+    """The box parameters' typical steps (rotation, centre shift in pixels of a ``side``-
+    sized face, log sizes, log taper): least squares' ``x_scale``."""
+    return np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1])
+
+
 def _best_descent(target: _BoxTarget, scored: list[tuple[float, tuple]], side: float) -> tuple[np.ndarray, tuple]:
     """The best parameters and start from starts sorted by cost: a short descent from
     each of the best :data:`BOX_STARTS`, then the best of those (or of the undescended
     starts) descended to the end, kept only where it lowers the cost."""
     best_x, best_args, best_cost = np.zeros(N_PARAMS), scored[0][1], scored[0][0]
-    x_scale = np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1])
+    x_scale = _x_scale(side)
     # Most boxes need more than one start, and a few steps tell the starts apart.
     for _, args in scored[:BOX_STARTS]:
         x = _descend(target, np.zeros(N_PARAMS), args, SCREEN_NFEV, x_scale)
@@ -384,7 +390,7 @@ def box_residuals_across(
     body too small to fit."""
     target = _BoxTarget.of(profile, union, cameras[start], REFERENCE_DEPTH)
     x0, args, side = _fit_from_starts(target, quad, profile, union, REFERENCE_DEPTH)
-    x_scale = np.array([0.1, 0.1, 0.1, side, side, 0.2, 0.2, 0.2, 0.1])
+    x_scale = _x_scale(side)
     out = np.empty(len(cameras))
     out[start] = float(np.sum(target.residuals(x0, *args) ** 2))
     least = out[start]

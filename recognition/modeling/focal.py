@@ -108,18 +108,18 @@ def estimate_focal(
       below the vanishing points' but its tail far longer (boxes flat in the focal length
       wander off); the continuation over trial FoVs of :func:`box_focal` keeps both short.
     """
-    vanishing = _vanishing_focal(masks, labels, cx, cy)
-    if not boxes and vanishing is not None:
-        return vanishing  # as before the boxes' outlines: the end faces' vanishing points first
+    if not boxes:  # as before the boxes' outlines: the end faces' vanishing points first
+        vanishing = _vanishing_focal(masks, labels, cx, cy)
+        if vanishing is not None:
+            return vanishing
     fovs, cameras = _trial_cameras(masks, cx, cy)
     terms = (_box_terms(masks, labels, curved, cameras) if boxes else []) + (
         _rim_terms(masks, labels, curved, cameras) if rims else []
     )
     if terms:
         return _likeliest(masks, fovs, cameras, terms)
-    if vanishing is not None:
-        return vanishing
-    return DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
+    vanishing = _vanishing_focal(masks, labels, cx, cy) if boxes else None  # without boxes: none, seen above
+    return vanishing if vanishing is not None else DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
 
 
 def _vanishing_focal(masks: MaskSet, labels, cx: float, cy: float) -> float | None:
@@ -128,19 +128,19 @@ def _vanishing_focal(masks: MaskSet, labels, cx: float, cy: float) -> float | No
     for body in masks.bodies:
         for p in labels.profiles_of[body.name]:
             if not p.cls.is_cylinder:
-                f = _quad_focal(p, cx, cy, masks.height)
+                try:
+                    f = _quad_focal(fit_quad(p.mask, p.source), cx, cy, masks.height)
+                except BadInputError:
+                    f = None
                 if f is not None:
                     rect_f.append(f)
     return float(np.median(rect_f)) if rect_f else None
 
 
-def _quad_focal(profile: Instance, cx: float, cy: float, height: int) -> float | None:
-    """The focal length a rectangle profile's vanishing points give, where it is within
-    :data:`FOV_RANGE_DEG`."""
-    try:
-        f = focal_from_quad(fit_quad(profile.mask, profile.source), cx, cy)
-    except BadInputError:
-        return None
+def _quad_focal(quad: np.ndarray, cx: float, cy: float, height: int) -> float | None:
+    """The focal length a rectangle profile's quadrilateral's vanishing points give, where
+    it is within :data:`FOV_RANGE_DEG`."""
+    f = focal_from_quad(quad, cx, cy)
     if f is None:
         return None
     fov = 2 * math.degrees(math.atan(0.5 * height / f))
@@ -168,6 +168,15 @@ def _likeliest(masks: MaskSet, fovs: np.ndarray, cameras: list[Intrinsics], term
     return 0.5 * masks.height / math.tan(math.radians(_parabola_min(fovs, total)) / 2)
 
 
+def _cue_focal(terms_of, masks: MaskSet, labels, curved, cx: float | None, cy: float | None) -> float | None:
+    """The likeliest focal length by one kind of cue alone (``terms_of``: :func:`_box_terms`
+    or :func:`_rim_terms`), the principal point the image centre unless given; None where
+    no body gives a term."""
+    fovs, cameras = _trial_cameras(masks, masks.width / 2 if cx is None else cx, masks.height / 2 if cy is None else cy)
+    terms = terms_of(masks, labels, curved, cameras)
+    return _likeliest(masks, fovs, cameras, terms) if terms else None
+
+
 def _straight(body: Instance, curved: dict[str, float] | None) -> bool:
     """Whether the trajectory classifier (where there is one) calls the body straight."""
     return curved is None or curved.get(body.name, 0.0) < CURVED_UNSURE[0]
@@ -186,9 +195,7 @@ def box_focal(
     log-likelihood. A box's edges run to its faces' vanishing points, and its far end's
     to the same ones as its near end's: the outline holds the vanishing points' cue with
     more of the box behind it than the end face's four corners."""
-    fovs, cameras = _trial_cameras(masks, masks.width / 2 if cx is None else cx, masks.height / 2 if cy is None else cy)
-    terms = _box_terms(masks, labels, curved, cameras)
-    return _likeliest(masks, fovs, cameras, terms) if terms else None
+    return _cue_focal(_box_terms, masks, labels, curved, cx, cy)
 
 
 def _box_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
@@ -204,9 +211,9 @@ def _box_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras:
         if body.cls.is_cylinder or not profiles or not _straight(body, curved):
             continue
         p = profiles[0]
-        f0 = _quad_focal(p, k0.cx, k0.cy, masks.height) or typical
         try:
             quad = fit_quad(p.mask, p.source)
+            f0 = _quad_focal(quad, k0.cx, k0.cy, masks.height) or typical
             res = box_residuals_across(
                 quad,
                 p.mask,
@@ -238,9 +245,7 @@ def rim_focal(
     :data:`FOV_STEP_DEG`, and a parabola through the likeliest and its neighbours
     refines it. (Trying every other step first, then about the likeliest, halves the
     time and moved generated cups' median focal error from 7.7% to 9.5%.)"""
-    fovs, cameras = _trial_cameras(masks, masks.width / 2 if cx is None else cx, masks.height / 2 if cy is None else cy)
-    terms = _rim_terms(masks, labels, curved, cameras)
-    return _likeliest(masks, fovs, cameras, terms) if terms else None
+    return _cue_focal(_rim_terms, masks, labels, curved, cx, cy)
 
 
 def _rim_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
