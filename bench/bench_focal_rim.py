@@ -1,4 +1,4 @@
-"""Benchmark: the focal length estimated from the masks (far rims, rectangles, the default).
+"""Benchmark: the focal length estimated from the masks (far rims, coaxial profiles, rectangles, the default).
 
     python bench/bench_focal_rim.py [--quick]
 
@@ -7,8 +7,8 @@ folder), every scene's true masks go through the modeling stage's focal estimate
 (`recognition.modeling.focal.estimate_focal`, at the stage's working resolution, with the
 trajectory classifier's curved probabilities) with no camera given, and its error is
 set against the truth and against the typical camera's default (1.2 x the long side).
-The sets marked "development" are those the far rim's constants were chosen on; the
-others were scored once the constants were set. Writes bench/results/focal_rim.json
+The sets marked "development" are those the far rim's constants (and the coaxial
+pair's, on the lamps) were chosen on; the others were scored once the constants were set. Writes bench/results/focal_rim.json
 and prints the Markdown table quoted in docs/modeling.md. ``--quick`` takes the first
 ten scenes of each set (a smoke run).
 """
@@ -37,6 +37,8 @@ SETS = (
     (40, 7011, ("bottle", "vase", "can"), "held out"),
     (40, 7004, ("teapot",), "held out"),
     (30, 7003, ("tap",), "held out"),
+    (40, 7050, ("lamp",), "development"),
+    (40, 7051, ("lamp",), "held out"),
     (90, 101, (), "the modeling benchmark's set"),
 )
 
@@ -61,8 +63,9 @@ def scene_masks(scene: Path, classifier):
 
 
 def score(scene: Path, classifier) -> dict | None:
-    """One scene's estimated and default focal errors, and which cue gave the estimate."""
-    from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, estimate_focal, rim_focal
+    """One scene's estimated and default focal errors, and which cue gave the estimate
+    (``coaxial`` where a coaxial pair was read, its terms summed with any far rim's)."""
+    from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, coaxial_focal, estimate_focal, rim_focal
 
     loaded = scene_masks(scene, classifier)
     if loaded is None:
@@ -74,7 +77,10 @@ def score(scene: Path, classifier) -> dict | None:
     seconds = time.perf_counter() - t
     rim = rim_focal(masks, labels, curved)
     default = DEFAULT_FOCAL_PER_SIDE * max(masks.width, masks.height)
-    cue = "rim" if rim is not None and f == rim else ("default" if f == default else "rectangle")
+    if coaxial_focal(masks, labels, curved) is not None:
+        cue = "coaxial"
+    else:
+        cue = "rim" if rim is not None and f == rim else ("default" if f == default else "rectangle")
     return {
         "scene": scene.name,
         "error": abs(f / truth - 1),
@@ -112,6 +118,7 @@ def main() -> None:
                 "role": role,
                 "scenes": len(rows),
                 "rim_used": sum(r["cue"] == "rim" for r in rows),
+                "coaxial_used": sum(r["cue"] == "coaxial" for r in rows),
                 "focal_err_median": statistics.median(err),
                 "focal_err_mean": statistics.mean(err),
                 "share_over_25pct": sum(e > 0.25 for e in err) / len(err),
@@ -122,11 +129,11 @@ def main() -> None:
         )
     if not args.quick:
         (RESULTS / "focal_rim.json").write_text(json.dumps(out, indent=1) + "\n")
-    print("| set | role | scenes | far rim used | focal error median (default) | mean | over 25% |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print("| set | role | scenes | far rim used | coaxial pair used | focal error median (default) | mean | over 25% |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
     for s in out:
         print(
-            f"| `{s['set']}` | {s['role']} | {s['scenes']} | {s['rim_used']} | "
+            f"| `{s['set']}` | {s['role']} | {s['scenes']} | {s['rim_used']} | {s['coaxial_used']} | "
             f"{100 * s['focal_err_median']:.1f}% ({100 * s['default_err_median']:.1f}%) | "
             f"{100 * s['focal_err_mean']:.1f}% | {100 * s['share_over_25pct']:.0f}% |"
         )

@@ -33,7 +33,9 @@ from recognition.masks import Instance, MaskSet
 from recognition.modeling.body import CURVED_UNSURE, tube_end_face
 from recognition.modeling.box_fit import box_residuals_across
 from recognition.modeling.profile_fit import (
+    REFERENCE_DEPTH,
     Circle3D,
+    Ellipse,
     circle_conic,
     conic_distance,
     crack_points,
@@ -74,6 +76,22 @@ BOX_LL_WEIGHT = 100.0
 #: A box is not fitted at FoVs beyond one whose negative log-likelihood exceeds the
 #: least by this much (their likelihood is negligible).
 BOX_GIVE_UP = 30.0
+#: Two round profiles are read as the ends of one axis (a lamp's shade and base) where the
+#: line through their ellipses' centres runs within this angle of each one's minor axis;
+#: an ellipse rounder than :data:`COAXIAL_ROUND` (b/a) has no minor axis to ask.
+COAXIAL_ALIGN_DEG = 10.0
+COAXIAL_ROUND = 0.9
+#: ... and where each profile's outline is free of the other parts at least for this share:
+#: a profile that another part hides for the most part (a base under its shade) is its
+#: near arc, which fits a range of circles (the three such pairs of the development lamps
+#: were 15%, 65% and 200% off alone; with the far rims and the prior, the lamps' estimates
+#: came out the same with and without this rule).
+COAXIAL_SEEN = 0.5
+#: ... and where, at the best FoV, the two circles fit their outline points within this
+#: RMS (pixels): twice the RMS of an outline traced on pixel edges (1/sqrt(12) px) about
+#: the true curve. Two profiles that no pair of coaxial circles explains (0.9 px) are
+#: not of one axis, whatever FoV fits them least badly.
+COAXIAL_FIT_PX = 2.0 / math.sqrt(12.0)
 
 
 def estimate_focal(
@@ -88,8 +106,9 @@ def estimate_focal(
     """Focal length (pixels, at the masks' resolution) for masks with no camera given.
 
     The likeliest over trial FoVs (:func:`_likeliest`) of what the straight bodies seen
-    with their profile say: a box's whole outline (:func:`box_focal`; ``boxes``), and a
-    round body's far rim (:func:`rim_focal`; ``rims``). ``curved``: body name -> the
+    with their profile say: a box's whole outline (:func:`box_focal`; ``boxes``), a
+    round body's far rim (:func:`rim_focal`; ``rims``) and two round bodies' profiles on
+    one axis (:func:`coaxial_focal`; ``rims``). ``curved``: body name -> the
     trajectory classifier's probability that its axis is curved (None: every body counts).
     Where neither is read, a rectangle's vanishing points (a bent bar's end face); with
     ``boxes`` off, as before the boxes' outlines, those come first. Otherwise
@@ -114,7 +133,7 @@ def estimate_focal(
             return vanishing
     fovs, cameras = _trial_cameras(masks, cx, cy)
     terms = (_box_terms(masks, labels, curved, cameras) if boxes else []) + (
-        _rim_terms(masks, labels, curved, cameras) if rims else []
+        _rim_terms(masks, labels, curved, cameras) + _coaxial_terms(masks, labels, curved, cameras) if rims else []
     )
     if terms:
         return _likeliest(masks, fovs, cameras, terms)
@@ -281,8 +300,16 @@ def _rim_log_likelihood(
             fits.append(_far_rim(k, tube_end_face(profile, union, k, cap), outline, free))
         except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
             fits.append(None)
+    return _fits_log_likelihood(fits)
+
+
+def _fits_log_likelihood(fits: list[tuple[float, int] | None]) -> np.ndarray | None:
+    """Per camera, the negative log-likelihood (up to a constant) of outline fits given as
+    (RMS residual in pixels, number of points), or None where a camera's fit failed (it
+    gets the worst RMS): the best fit's points' squared residuals over
+    :data:`RIM_SIGMA_PX` squared; None where under :data:`RIM_MIN_FITTED` of them were fitted."""
     done = [r for r in fits if r is not None]
-    if len(done) < RIM_MIN_FITTED * len(cameras):
+    if len(done) < RIM_MIN_FITTED * len(fits):
         return None
     worst = max(r[0] for r in done)
     rms = np.array([worst if r is None else r[0] for r in fits])
@@ -351,6 +378,150 @@ def _far_rim(k: Intrinsics, circle: Circle3D, outline: np.ndarray, free: np.ndar
         return None  # the arc is seen on one side of its tip only
     r = np.minimum(np.abs(residuals(x, sel)), 3.0)
     return float(np.sqrt(np.mean(r**2))), len(sel)
+
+
+def coaxial_focal(
+    masks: MaskSet, labels, curved: dict[str, float] | None = None, cx: float | None = None, cy: float | None = None
+) -> float | None:
+    """The focal length (pixels) at which the profiles of the photo's coaxial round bodies
+    (a lamp's shade and base, seen with their tops) are best explained as circles on one
+    axis, with the typical camera's as a weak prior; None where no such pair is seen.
+
+    Two coaxial circles' images fix the focal length where the principal point is known
+    (Colombo, Comanducci and Del Bimbo, "Camera calibration with two arbitrary coaxial
+    circles", ECCV 2006): at the wrong focal length no one normal, with both centres on
+    one line along it, gives both ellipses. Each profile alone allows any focal length.
+    The pair counts where the line through its ellipses' centres runs along both minor
+    axes (:data:`COAXIAL_ALIGN_DEG`), as a stack's does; both bodies must be round,
+    straight by the classifier, and show their profile. At each trial FoV the two circles
+    (one normal, the second centre on the first's axis, two radii) are fitted to the
+    profiles' outline points that no other part hides (:func:`_coaxial_fit`), and the
+    residuals make a negative log-likelihood as the far rim's do. Unlike a far rim's
+    half-seen arc, both whole ellipses are seen, and their distance apart (a stack's
+    height) is the baseline."""
+    return _cue_focal(_coaxial_terms, masks, labels, curved, cx, cy)
+
+
+def _coaxial_terms(
+    masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]
+) -> list[np.ndarray]:
+    """Each coaxial pair's negative log-likelihood over ``cameras`` (:func:`coaxial_focal`)."""
+    ends = []
+    for body in masks.bodies:
+        profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
+        if not body.cls.is_cylinder or not profiles or not _straight(body, curved):
+            continue
+        try:
+            ends.append((body, profiles[0], fit_ellipse(profiles[0].mask, profiles[0].source)))
+        except BadInputError:
+            continue
+    terms = []
+    for i, (b1, p1, e1) in enumerate(ends):
+        for b2, p2, e2 in ends[i + 1 :]:
+            if not _on_one_axis(e1, e2):
+                continue
+            pts, seen = [], []
+            for b, p in ((b1, p1), (b2, p2)):
+                outline = crack_points(p.mask)
+                free = _free_points(masks, b, p, outline)
+                pts.append(outline[free])
+                seen.append(float(free.mean()))
+            if min(len(q) for q in pts) < RIM_MIN_POINTS or min(seen) < COAXIAL_SEEN:
+                continue
+            fits = _coaxial_fits(cameras, (p1, b1.mask | p1.mask, e1), (p2, b2.mask | p2.mask, e2), pts)
+            ll = _fits_log_likelihood(fits)
+            if ll is not None and min(f[0] for f in fits if f is not None) <= COAXIAL_FIT_PX:
+                terms.append(ll)
+    return terms
+
+
+def _on_one_axis(e1: Ellipse, e2: Ellipse) -> bool:
+    """Whether the line through the two ellipses' centres runs along both minor axes
+    (within :data:`COAXIAL_ALIGN_DEG`), as two coaxial circles' images do; the centres
+    must lie apart by more than the ellipses' mean minor semi-axis."""
+    d = e2.centre - e1.centre
+    if np.linalg.norm(d) <= 0.5 * (e1.b + e2.b):
+        return False
+    d = d / np.linalg.norm(d)
+    for e in (e1, e2):
+        minor = np.array([-math.sin(e.angle), math.cos(e.angle)])
+        if e.b / e.a < COAXIAL_ROUND and abs(float(d @ minor)) < math.cos(math.radians(COAXIAL_ALIGN_DEG)):
+            return False
+    return True
+
+
+def _coaxial_fits(cameras: list[Intrinsics], end1, end2, pts: list[np.ndarray]) -> list[tuple[float, int] | None]:
+    """The coaxial pair's fit (:func:`_coaxial_fit`) at each camera, started from the two
+    profiles' own circles there; None where it fails. (Also starting each camera from
+    its neighbour's fit, as the boxes are carried, never gave a smaller residual on the
+    development lamps.)"""
+    fits: list[tuple[float, int] | None] = []
+    for k in cameras:
+        try:
+            (p1, u1, e1), (p2, u2, e2) = end1, end2
+            start = _coaxial_start(k, tube_end_face(p1, u1, k, e1), tube_end_face(p2, u2, k, e2))
+            fits.append(_coaxial_fit(k, start, pts)[:2])
+        except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            fits.append(None)
+    return fits
+
+
+def _coaxial_start(k: Intrinsics, c1: Circle3D, c2: Circle3D) -> np.ndarray:
+    """The pair's parameters (:func:`_coaxial_circles`) from each profile's own circle at
+    ``k``: the mean normal, the second centre where the first's axis passes nearest it
+    (each circle's depth is its own)."""
+    n = c1.normal + (c2.normal if c2.normal @ c1.normal > 0 else -c2.normal)
+    n = n / np.linalg.norm(n)
+    # c1 + t n = s c2, in least squares: the second circle scaled to the first's axis.
+    (t, s), *_ = np.linalg.lstsq(np.column_stack([n, -c2.centre]), -c1.centre, rcond=None)
+    z = c1.centre[2]
+    return np.concatenate(
+        [n, k.project(c1.centre[None])[0], [k.f * c1.radius / z, k.f * t / z, k.f * s * c2.radius / z]]
+    )
+
+
+def _coaxial_circles(k: Intrinsics, x: np.ndarray) -> tuple[Circle3D, Circle3D]:
+    """The pair's two circles from its parameters ``x``: the unit normal (3), the first
+    centre's pixel (2), and at the reference depth, in pixels (times depth over focal),
+    the first radius, the second centre's distance along the normal and the second radius."""
+    n = x[:3] / np.linalg.norm(x[:3])
+    scale = REFERENCE_DEPTH / k.f
+    c1 = REFERENCE_DEPTH * k.ray(x[3:5][None])[0]
+    return Circle3D(c1, n, x[5] * scale), Circle3D(c1 + x[6] * scale * n, n, x[7] * scale)
+
+
+def _coaxial_fit(k: Intrinsics, x: np.ndarray, pts: list[np.ndarray]) -> tuple[float, int, np.ndarray]:
+    """The coaxial pair fitted at ``k`` from parameters ``x`` (:func:`_coaxial_circles`)
+    to the two profiles' outline points ``pts``: its RMS residual (pixels, each capped at
+    3), the number of points and the fitted normal."""
+    n0 = x[:3] / np.linalg.norm(x[:3])
+    t1 = np.cross(n0, [1.0, 0.0, 0.0] if abs(n0[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 = t1 / np.linalg.norm(t1)
+    t2 = np.cross(n0, t1)
+    m = len(pts[0])
+
+    def params(d: np.ndarray) -> np.ndarray:  # the normal turned in its tangent plane, sizes in log
+        return np.concatenate(
+            [n0 + d[0] * t1 + d[1] * t2, x[3:5] + d[2:4], [x[5] * math.exp(d[4]), x[6] + d[5], x[7] * math.exp(d[6])]]
+        )
+
+    def residuals(d: np.ndarray, p: np.ndarray) -> np.ndarray:
+        a, b = _coaxial_circles(k, params(d))
+        return np.concatenate(
+            [
+                conic_distance(circle_conic(k, a.centre, a.normal, a.radius), p[:m]),
+                conic_distance(circle_conic(k, b.centre, b.normal, b.radius), p[m:]),
+            ]
+        )
+
+    both = np.vstack(pts)
+    step = np.array([0.02, 0.02, 0.5, 0.5, 0.02, 0.02 * abs(x[6]) + 0.5, 0.02])
+    with np.errstate(over="ignore", invalid="ignore"):  # a trial step that overflows is halved
+        d = _robust_gauss_newton(residuals, np.zeros(7), step, both, iterations=10)
+        rms = float(np.sqrt(np.mean(np.minimum(np.abs(residuals(d, both)), 3.0) ** 2)))
+    if not math.isfinite(rms):
+        raise ArithmeticError("the coaxial circles ran off")
+    return rms, len(both), _coaxial_circles(k, params(d))[0].normal
 
 
 def _robust_gauss_newton(fun, x: np.ndarray, scale: np.ndarray, pts: np.ndarray, iterations: int = 8) -> np.ndarray:
