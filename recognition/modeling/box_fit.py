@@ -51,6 +51,8 @@ SCREEN_NFEV = 8
 #: Across trial cameras (:func:`box_residuals_across`) each camera's fit is this short a
 #: descent from its neighbour's.
 ACROSS_NFEV = 8
+#: The relative step of the box fit's forward differences (least squares' ``diff_step``).
+DIFF_STEP = 1e-3
 
 
 def _rect_is_sane(rect: Rect3D, quad: np.ndarray, k: Intrinsics) -> bool:
@@ -68,34 +70,50 @@ def _rect_is_sane(rect: Rect3D, quad: np.ndarray, k: Intrinsics) -> bool:
     return bool(err < 0.35 * side)
 
 
-def _outline_residuals(poly: np.ndarray, outline: np.ndarray, dist: np.ndarray, n_samples: int = 32) -> np.ndarray:
+def _outline_residuals(poly: np.ndarray, outline: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Two-sided distances (pixels) between a closed polygon and a mask's outline: the
     outline's distance transform (``dist``, sampled at half pixels) read along the
     polygon, and each outline point's distance to the polygon. Smooth in the polygon's
     corners, unlike an IoU."""
-    # Written out per coordinate (the same sums, bit for bit): at these sizes numpy's
-    # per-call overhead is most of the cost, and the box fit calls this most.
-    d = np.concatenate([poly[1:], poly[:1]]) - poly
-    dx, dy = d[:, 0], d[:, 1]
+    return _outline_residuals_many([poly], outline, dist)[0]
+
+
+def _outline_residuals_many(
+    polys: list[np.ndarray], outline: np.ndarray, dist: np.ndarray, n_samples: int = 32
+) -> np.ndarray:
+    """:func:`_outline_residuals` of each of ``polys`` (rows), computed together: the box
+    fit's Jacobian asks for ten at a time, and at these sizes numpy's per-call overhead
+    is most of the cost. Polygons with fewer corners are padded with their last corner
+    repeated, which adds edges of no length: no sample falls on them and their distances
+    are the corner's, so each row is the polygon's own, to the bit."""
+    m, most = len(polys), max(len(p) for p in polys)
+    poly = np.empty((m, most, 2))
+    for i, p in enumerate(polys):
+        poly[i, : len(p)] = p
+        poly[i, len(p) :] = p[-1]
+    d = np.concatenate([poly[:, 1:], poly[:, :1]], axis=1) - poly
+    dx, dy = d[:, :, 0], d[:, :, 1]
     lengths = np.sqrt(dx * dx + dy * dy)
-    cum = np.concatenate([[0.0], np.cumsum(lengths)])
-    t = np.arange(n_samples) * (cum[-1] / n_samples)
-    j = np.minimum(np.searchsorted(cum, t, side="right") - 1, len(poly) - 1)
-    frac = (t - cum[j]) / np.maximum(lengths[j], 1e-12)
-    on_poly = poly[j] + frac[:, None] * d[j]
+    cum = np.concatenate([np.zeros((m, 1)), np.cumsum(lengths, axis=1)], axis=1)
+    t = np.arange(n_samples)[None, :] * (cum[:, -1:] / n_samples)
+    j = np.minimum((cum[:, None, :] <= t[:, :, None]).sum(axis=2) - 1, most - 1)  # searchsorted, side right
+    rows = np.arange(m)[:, None]
+    frac = (t - cum[rows, j]) / np.maximum(lengths[rows, j], 1e-12)
+    on_poly = poly[rows, j] + frac[:, :, None] * d[rows, j]
     h, w = dist.shape
-    x = np.minimum(np.maximum(2 * on_poly[:, 0], 0), w - 1.001)  # ``dist`` is sampled at half pixels
-    y = np.minimum(np.maximum(2 * on_poly[:, 1], 0), h - 1.001)
+    x = np.minimum(np.maximum(2 * on_poly[:, :, 0], 0), w - 1.001)  # ``dist`` is sampled at half pixels
+    y = np.minimum(np.maximum(2 * on_poly[:, :, 1], 0), h - 1.001)
     xi, yi = x.astype(int), y.astype(int)
     fx, fy = x - xi, y - yi
     flat, at = dist.ravel(), yi * w + xi
     fwd = (flat[at] * (1 - fx) + flat[at + 1] * fx) * (1 - fy) + (flat[at + w] * (1 - fx) + flat[at + w + 1] * fx) * fy
-    wx = outline[:, 0:1] - poly[None, :, 0]
-    wy = outline[:, 1:2] - poly[None, :, 1]
-    tt = np.minimum(np.maximum((wx * dx + wy * dy) / np.maximum(lengths * lengths, 1e-12), 0), 1)
-    gx, gy = wx - tt * dx, wy - tt * dy
-    bwd = np.sqrt((gx * gx + gy * gy).min(axis=1))
-    return np.concatenate([fwd / math.sqrt(len(fwd)), bwd / math.sqrt(len(bwd))])
+    wx = outline[None, :, 0:1] - poly[:, None, :, 0]
+    wy = outline[None, :, 1:2] - poly[:, None, :, 1]
+    dxs, dys, l2 = dx[:, None, :], dy[:, None, :], (lengths * lengths)[:, None, :]
+    tt = np.minimum(np.maximum((wx * dxs + wy * dys) / np.maximum(l2, 1e-12), 0), 1)
+    gx, gy = wx - tt * dxs, wy - tt * dys
+    bwd = np.sqrt((gx * gx + gy * gy).min(axis=2))
+    return np.concatenate([fwd / math.sqrt(n_samples), bwd / math.sqrt(len(outline))], axis=1)
 
 
 def _iou(canvas: np.ndarray, poly: np.ndarray, target: np.ndarray, n_target: int) -> float:
@@ -219,6 +237,43 @@ class _BoxTarget:
             return None
         return (self.k.project(pts) - [self.x0, self.y0]) * self.s
 
+    def corners_many(self, xs: list[np.ndarray], *args) -> list[np.ndarray | None]:
+        """:meth:`corners` at each of ``xs``, to the bit: a Jacobian's evaluations differ in
+        one parameter each, so their rotations and centres are computed once per distinct
+        value, and the corners of all of them together."""
+        r0, c2, z, w0, h0, l0 = args
+        rotations: dict[bytes, np.ndarray] = {}
+        centres: dict[bytes, np.ndarray] = {}
+        rot, cen, sizes = [], [], []
+        for x in xs:
+            kr, kc = x[:3].tobytes(), x[3:5].tobytes()
+            if kr not in rotations:
+                rotations[kr] = rodrigues(x[:3]) @ r0
+            if kc not in centres:
+                centres[kc] = self.k.ray((c2 + x[3:5])[None])[0] * z
+            rot.append(rotations[kr])
+            cen.append(centres[kc])
+            sizes.append(
+                (
+                    w0 * math.exp(x[5]),
+                    h0 * math.exp(x[6]),
+                    l0 * math.exp(x[7]),
+                    math.exp(float(np.clip(x[8], *BOX_LOG_TAPER))),
+                )
+            )
+        r, c, (w, h, length, taper) = np.array(rot), np.array(cen), np.array(sizes).T
+        u, v, n = r[:, :, 0], r[:, :, 1], r[:, :, 2]  # r0's columns are u, v and u x v
+        hu, hv = (0.5 * w)[:, None] * u, (0.5 * h)[:, None] * v
+        corner = np.stack([-hu - hv, hu - hv, hu + hv, -hu + hv], axis=1)
+        pts = np.concatenate(
+            [c[:, None] + corner, (c - n * length[:, None])[:, None] + taper[:, None, None] * corner], axis=1
+        )
+        bad = np.any(pts[:, :, 2] <= 1e-6 * self.z0, axis=1) | (np.einsum("ij,ij->i", n, c) > 0)
+        px = self.k.fx * pts[:, :, 0] / pts[:, :, 2] + self.k.cx
+        py = self.k.fy * pts[:, :, 1] / pts[:, :, 2] + self.k.cy
+        proj = (np.stack([px, py], axis=2) - [self.x0, self.y0]) * self.s
+        return [None if b else p for b, p in zip(bad, proj)]
+
     def cost(self, x: np.ndarray, *args) -> float:
         """(1 - IoU) of the end face with the profile plus (1 - IoU) of the box's outline
         with the body; 4 for an invalid box."""
@@ -235,23 +290,56 @@ class _BoxTarget:
     def residuals(self, x: np.ndarray, *args) -> np.ndarray:
         """The least-squares residuals: outline distances of face and box, and their area
         errors over the perimeter."""
+        return self.residuals_many([x], *args)[0]
+
+    def residuals_many(self, xs: list[np.ndarray], *args) -> np.ndarray:
+        """:meth:`residuals` at each of ``xs`` (rows), their outline distances computed
+        together (:func:`_outline_residuals_many`)."""
         import cv2
 
-        p = self.corners(x, *args)
-        if p is None:  # behind the camera or seen from behind: far off, but finite
-            return np.full(2 * 32 + len(self.prof_line) + len(self.body_line) + 2, 1e3)
-        hull = cv2.convexHull(p.astype(np.float32))[:, 0, :].astype(float)
-        areas = [
-            (_polygon_area(p[:4]) - self.prof_area) / self.prof_perim,
-            (_polygon_area(hull) - self.body_area) / self.body_perim,
-        ]
-        return np.concatenate(
-            [
-                _outline_residuals(p[:4], self.prof_line, self.prof_dist),
-                _outline_residuals(hull, self.body_line, self.body_dist),
-                areas,
-            ]
-        )
+        n_out = 2 * 32 + len(self.prof_line) + len(self.body_line) + 2
+        out = np.full((len(xs), n_out), 1e3)  # behind the camera or seen from behind: far off, but finite
+        faces, hulls, areas, valid = [], [], [], []
+        for i, p in enumerate(self.corners_many(xs, *args)):
+            if p is None:
+                continue
+            hull = cv2.convexHull(p.astype(np.float32))[:, 0, :].astype(float)
+            faces.append(p[:4])
+            hulls.append(hull)
+            areas.append(
+                [
+                    (_polygon_area(p[:4]) - self.prof_area) / self.prof_perim,
+                    (_polygon_area(hull) - self.body_area) / self.body_perim,
+                ]
+            )
+            valid.append(i)
+        if valid:
+            out[valid] = np.concatenate(
+                [
+                    _outline_residuals_many(faces, self.prof_line, self.prof_dist),
+                    _outline_residuals_many(hulls, self.body_line, self.body_dist),
+                    np.array(areas),
+                ],
+                axis=1,
+            )
+        return out
+
+    def jacobian(self, x: np.ndarray, *args) -> np.ndarray:
+        """The residuals' forward-difference Jacobian at ``x``, as least squares forms it
+        with ``diff_step`` :data:`DIFF_STEP` (the same steps, and so the same numbers), its
+        ten evaluations computed together (:meth:`residuals_many`)."""
+        sign = np.where(x >= 0, 1.0, -1.0)
+        step = DIFF_STEP * sign * np.abs(x)
+        tiny = np.finfo(float).eps ** 0.5 * sign * np.maximum(1.0, np.abs(x))
+        step = np.where((x + step) - x == 0, tiny, step)
+        moved = []
+        for i in range(len(x)):
+            xi = x.copy()
+            xi[i] = x[i] + step[i]
+            moved.append(xi)
+        f = self.residuals_many([x, *moved], *args)
+        dx = np.array([moved[i][i] - x[i] for i in range(len(x))])  # exactly representable
+        return ((f[1:] - f[0]) / dx[:, None]).T
 
 
 def _towards_body(
@@ -321,9 +409,9 @@ def _descend(target: _BoxTarget, x0: np.ndarray, args: tuple, nfev: int, x_scale
     return least_squares(
         target.residuals,
         x0,
+        jac=target.jacobian,
         args=args,
         method="trf",
-        diff_step=1e-3,
         max_nfev=nfev,
         ftol=1e-3,
         xtol=1e-3,

@@ -137,3 +137,39 @@ def test_the_networks_masks_keep_the_vanishing_points():
         box_focal(masks, labels), rel=1e-9
     )
     assert abs(fit_parts(masks).focal_px / truth - 1) < 0.10
+
+
+def test_the_box_fits_batched_residuals_and_jacobian_are_the_plain_ones_to_the_bit():
+    # The box fit's Jacobian evaluates its ten parameter vectors together (their outline
+    # distances in one pass, their rotations once per distinct value); each row must be
+    # what the one-at-a-time residuals give, and the Jacobian least squares' own forward
+    # differences at its diff_step, so that the fits are unchanged.
+    from scipy.optimize._numdiff import approx_derivative
+
+    from recognition.modeling import box_fit
+
+    masks, truth = _box(35.0, 45.0)
+    body, face = masks.instances
+    k = Intrinsics.square(truth, 256, 256)
+    union = body.mask | face.mask
+    target = box_fit._BoxTarget.of(face.mask, union, k, box_fit.REFERENCE_DEPTH)
+    x0, args, _ = box_fit._fit_from_starts(
+        target, fit_quad(face.mask, "face"), face.mask, union, box_fit.REFERENCE_DEPTH
+    )
+    rng = np.random.default_rng(3)
+    xs = [x0 + rng.normal(0.0, 0.05, box_fit.N_PARAMS) for _ in range(6)] + [np.zeros(box_fit.N_PARAMS)]
+    many = target.residuals_many(xs, *args)
+    for x, corners in zip(xs, target.corners_many(xs, *args)):
+        assert corners is not None and np.array_equal(corners, target.corners(x, *args))
+    for x, row in zip(xs, many):
+        one = target.residuals(x, *args)
+        assert np.array_equal(row, one)
+        ref = approx_derivative(lambda y: target.residuals(y, *args), x, rel_step=box_fit.DIFF_STEP, method="2-point")
+        assert np.array_equal(target.jacobian(x, *args), ref)
+    # A polygon padded with its last corner repeated keeps its own distances.
+    outline = rng.random((40, 2)) * 30
+    dist = rng.random((61, 61)) * 5
+    tri, hexagon = rng.random((3, 2)) * 30, rng.random((6, 2)) * 30
+    both = box_fit._outline_residuals_many([tri, hexagon], outline, dist)
+    assert np.array_equal(both[0], box_fit._outline_residuals(tri, outline, dist))
+    assert np.array_equal(both[1], box_fit._outline_residuals(hexagon, outline, dist))
