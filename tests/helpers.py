@@ -23,6 +23,16 @@ SAMPLES = sorted((ROOT / "samples").glob("*.json"))
 XZ = TrajectoryPlane(origin=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))
 
 
+def filled_polygon(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A polygon's image points (n, 2) filled into a boolean mask of ``shape``, at
+    sixteenth-pixel precision (how the focal tests rasterize a profile's outline)."""
+    import cv2
+
+    out = np.zeros(shape, np.uint8)
+    cv2.fillPoly(out, [np.round(polygon * 16).astype(np.int32)], 1, shift=4)
+    return out.astype(bool)
+
+
 def cylinder(
     name="body_0", radius=10.0, points=((0, 0, 0), (0, 0, 100)), scales=(1.0, 1.0), curve=CurveKind.LINE, plane=XZ, **kw
 ) -> Part:

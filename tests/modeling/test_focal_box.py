@@ -16,7 +16,7 @@ from recognition.modeling.box_fit import box_residuals_across
 from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, _trial_cameras, box_focal, estimate_focal
 from recognition.modeling.labelling import label_instances
 from recognition.modeling.profile_fit import fit_quad
-from tests.helpers import cuboid
+from tests.helpers import cuboid, filled_polygon
 
 
 def _box(elevation_deg: float, vfov_deg: float, side: float = 60.0, height: float = 90.0, azimuth_deg: float = 30.0):
@@ -32,18 +32,10 @@ def _box(elevation_deg: float, vfov_deg: float, side: float = 60.0, height: floa
     k = Intrinsics.of(camera)
     h = side / 2
     corners = np.array([[-h, -h, height], [h, -h, height], [h, h, height], [-h, h, height]])
-    top = _filled(k.project(world_to_camera(corners, camera.world_from_camera)), silhouette.shape)
+    top = filled_polygon(k.project(world_to_camera(corners, camera.world_from_camera)), silhouette.shape)
     body = Instance(MaskClass.CUBOID_BODY, 0, silhouette & ~top, "body")
     face = Instance(MaskClass.CUBOID_PROFILE, 0, top & silhouette, "face")
     return MaskSet(256, 256, (body, face)), k.fx
-
-
-def _filled(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    import cv2
-
-    out = np.zeros(shape, np.uint8)
-    cv2.fillPoly(out, [np.round(polygon * 16).astype(np.int32)], 1, shift=4)
-    return out.astype(bool)
 
 
 @pytest.mark.parametrize(("elevation", "vfov"), [(30.0, 30.0), (35.0, 45.0), (25.0, 65.0)])

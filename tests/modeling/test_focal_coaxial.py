@@ -14,15 +14,7 @@ from autosweep_cad.pipeline.preview import model_silhouette
 from recognition.masks import Instance, MaskClass, MaskSet
 from recognition.modeling.focal import coaxial_focal, estimate_focal
 from recognition.modeling.labelling import label_instances
-from tests.helpers import cylinder
-
-
-def _filled(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    import cv2
-
-    out = np.zeros(shape, np.uint8)
-    cv2.fillPoly(out, [np.round(polygon * 16).astype(np.int32)], 1, shift=4)
-    return out.astype(bool)
+from tests.helpers import cylinder, filled_polygon
 
 
 def _top(k: Intrinsics, camera: Camera, centre, axis, radius: float, shape) -> np.ndarray:
@@ -33,7 +25,7 @@ def _top(k: Intrinsics, camera: Camera, centre, axis, radius: float, shape) -> n
     e2 = np.cross(axis, e1)
     phi = np.linspace(0, 2 * np.pi, 720, endpoint=False)
     rim = np.asarray(centre, float) + radius * (np.outer(np.cos(phi), e1) + np.outer(np.sin(phi), e2))
-    return _filled(k.project(world_to_camera(rim, camera.world_from_camera)), shape)
+    return filled_polygon(k.project(world_to_camera(rim, camera.world_from_camera)), shape)
 
 
 def _stack(elevation_deg: float, vfov_deg: float, *, shift: float = 0.0, tilt_deg: float = 0.0):

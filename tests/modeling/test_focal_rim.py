@@ -14,7 +14,7 @@ from autosweep_cad.pipeline.preview import model_silhouette
 from recognition.masks import Instance, MaskClass, MaskSet
 from recognition.modeling.focal import DEFAULT_FOCAL_PER_SIDE, estimate_focal, rim_focal
 from recognition.modeling.labelling import label_instances
-from tests.helpers import cylinder
+from tests.helpers import cylinder, filled_polygon
 
 
 def _can(elevation_deg: float, vfov_deg: float, radius: float = 30.0, height: float = 120.0):
@@ -30,18 +30,10 @@ def _can(elevation_deg: float, vfov_deg: float, radius: float = 30.0, height: fl
     k = Intrinsics.of(camera)
     phi = np.linspace(0, 2 * np.pi, 720, endpoint=False)
     rim = np.column_stack([radius * np.cos(phi), radius * np.sin(phi), np.full_like(phi, height)])
-    top = _filled(k.project(world_to_camera(rim, camera.world_from_camera)), silhouette.shape)
+    top = filled_polygon(k.project(world_to_camera(rim, camera.world_from_camera)), silhouette.shape)
     body = Instance(MaskClass.CYLINDER_BODY, 0, silhouette & ~top, "body")
     face = Instance(MaskClass.CYLINDER_PROFILE, 0, top, "face")
     return MaskSet(256, 256, (body, face)), k.fx
-
-
-def _filled(polygon: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    import cv2
-
-    out = np.zeros(shape, np.uint8)
-    cv2.fillPoly(out, [np.round(polygon * 16).astype(np.int32)], 1, shift=4)
-    return out.astype(bool)
 
 
 def test_a_circles_conic_passes_through_its_projection():
