@@ -460,7 +460,7 @@ def _coaxial_fits(cameras: list[Intrinsics], end1, end2, pts: list[np.ndarray]) 
         try:
             (p1, u1, e1), (p2, u2, e2) = end1, end2
             start = _coaxial_start(k, tube_end_face(p1, u1, k, e1), tube_end_face(p2, u2, k, e2))
-            fits.append(_coaxial_fit(k, start, pts)[:2])
+            fits.append(_coaxial_fit(k, start, pts))
         except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
             fits.append(None)
     return fits
@@ -468,8 +468,9 @@ def _coaxial_fits(cameras: list[Intrinsics], end1, end2, pts: list[np.ndarray]) 
 
 def _coaxial_start(k: Intrinsics, c1: Circle3D, c2: Circle3D) -> np.ndarray:
     """The pair's parameters (:func:`_coaxial_circles`) from each profile's own circle at
-    ``k``: the mean normal, the second centre where the first's axis passes nearest it
-    (each circle's depth is its own)."""
+    ``k`` (each at the reference depth, so at its own scale): the mean normal, and the
+    second circle scaled about the camera so that its centre comes nearest the first's
+    axis."""
     n = c1.normal + (c2.normal if c2.normal @ c1.normal > 0 else -c2.normal)
     n = n / np.linalg.norm(n)
     # c1 + t n = s c2, in least squares: the second circle scaled to the first's axis.
@@ -490,10 +491,10 @@ def _coaxial_circles(k: Intrinsics, x: np.ndarray) -> tuple[Circle3D, Circle3D]:
     return Circle3D(c1, n, x[5] * scale), Circle3D(c1 + x[6] * scale * n, n, x[7] * scale)
 
 
-def _coaxial_fit(k: Intrinsics, x: np.ndarray, pts: list[np.ndarray]) -> tuple[float, int, np.ndarray]:
+def _coaxial_fit(k: Intrinsics, x: np.ndarray, pts: list[np.ndarray]) -> tuple[float, int]:
     """The coaxial pair fitted at ``k`` from parameters ``x`` (:func:`_coaxial_circles`)
     to the two profiles' outline points ``pts``: its RMS residual (pixels, each capped at
-    3), the number of points and the fitted normal."""
+    3) and the number of points."""
     n0 = x[:3] / np.linalg.norm(x[:3])
     t1 = np.cross(n0, [1.0, 0.0, 0.0] if abs(n0[0]) < 0.9 else [0.0, 1.0, 0.0])
     t1 = t1 / np.linalg.norm(t1)
@@ -521,7 +522,7 @@ def _coaxial_fit(k: Intrinsics, x: np.ndarray, pts: list[np.ndarray]) -> tuple[f
         rms = float(np.sqrt(np.mean(np.minimum(np.abs(residuals(d, both)), 3.0) ** 2)))
     if not math.isfinite(rms):
         raise ArithmeticError("the coaxial circles ran off")
-    return rms, len(both), _coaxial_circles(k, params(d))[0].normal
+    return rms, len(both)
 
 
 def _robust_gauss_newton(fun, x: np.ndarray, scale: np.ndarray, pts: np.ndarray, iterations: int = 8) -> np.ndarray:
