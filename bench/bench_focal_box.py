@@ -21,7 +21,7 @@ import statistics
 import time
 from pathlib import Path
 
-from bench_focal_rim import scene_masks, scored_sets
+from bench_focal_rim import error_stats, scene_masks, scored_sets
 
 RESULTS = Path(__file__).resolve().parent / "results"
 BOXES = ("box", "book", "fridge", "tapered_block")
@@ -60,11 +60,8 @@ def main() -> None:
     for name, role, rows in scored_sets(SETS, score, args.quick):
         entry: dict = {"set": name, "role": role, "scenes": len(rows)}
         for key in ("boxes", "before"):
-            err = [r[f"{key}_error"] for r in rows]
             entry[key] = {
-                "focal_err_median": statistics.median(err),
-                "focal_err_mean": statistics.mean(err),
-                "share_over_25pct": sum(e > 0.25 for e in err) / len(err),
+                **error_stats([r[f"{key}_error"] for r in rows]),
                 "seconds_mean": statistics.mean(r[f"{key}_seconds"] for r in rows),
             }
         entry["rows"] = rows

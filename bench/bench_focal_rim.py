@@ -105,6 +105,15 @@ def scored_sets(sets, score, quick: bool):
         yield f"synth {count} --seed {seed}" + (f" --families {','.join(families)}" if families else ""), role, rows
 
 
+def error_stats(err: list[float]) -> dict:
+    """The median, mean and share over 25% of a set's focal errors, as the focal benches report them."""
+    return {
+        "focal_err_median": statistics.median(err),
+        "focal_err_mean": statistics.mean(err),
+        "share_over_25pct": sum(e > 0.25 for e in err) / len(err),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="ten scenes a set")
@@ -119,9 +128,7 @@ def main() -> None:
                 "scenes": len(rows),
                 "rim_used": sum(r["cue"] == "rim" for r in rows),
                 "coaxial_used": sum(r["cue"] == "coaxial" for r in rows),
-                "focal_err_median": statistics.median(err),
-                "focal_err_mean": statistics.mean(err),
-                "share_over_25pct": sum(e > 0.25 for e in err) / len(err),
+                **error_stats(err),
                 "default_err_median": statistics.median(r["default_error"] for r in rows),
                 "seconds_mean": statistics.mean(r["seconds"] for r in rows),
                 "rows": rows,

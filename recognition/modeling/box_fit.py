@@ -19,7 +19,6 @@ from autosweep_cad.graph.camera import Intrinsics
 from recognition.modeling.profile_fit import (
     REFERENCE_DEPTH,
     Rect3D,
-    _corner_offsets,
     crack_points,
     mask_outline,
     rect_corners,
@@ -155,11 +154,25 @@ def _box_pose(x: np.ndarray, k: Intrinsics, r0: np.ndarray, c2: np.ndarray, z: f
     """The box at parameters ``x`` about a start (rotation ``r0``, image centre ``c2`` at
     depth ``z``, sizes ``w0``, ``h0``, ``l0``): its face's centre, axes u, v, normal n,
     width, height, the box's length and the far end's scale."""
-    r = rodrigues(x[:3]) @ r0
-    c = k.ray((c2 + x[3:5])[None])[0] * z
+    r = _box_rotation(x, r0)
     u, v, n = r[:, 0], r[:, 1], r[:, 2]  # r0's columns are u, v and u x v
+    return _box_centre(x, k, c2, z), u, v, n, *_box_sizes(x, w0, h0, l0)
+
+
+def _box_rotation(x: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """The face's axes (columns u, v, u x v) at parameters ``x``: ``r0`` turned by ``x[:3]``."""
+    return rodrigues(x[:3]) @ r0
+
+
+def _box_centre(x: np.ndarray, k: Intrinsics, c2: np.ndarray, z: float) -> np.ndarray:
+    """The face's centre at parameters ``x``: the pixel ``c2`` shifted by ``x[3:5]``, at depth ``z``."""
+    return k.ray((c2 + x[3:5])[None])[0] * z
+
+
+def _box_sizes(x: np.ndarray, w0: float, h0: float, l0: float) -> tuple[float, float, float, float]:
+    """The face's width and height, the box's length and the far end's scale at parameters ``x``."""
     w, h, length = w0 * math.exp(x[5]), h0 * math.exp(x[6]), l0 * math.exp(x[7])
-    return c, u, v, n, w, h, length, math.exp(float(np.clip(x[8], *BOX_LOG_TAPER)))
+    return w, h, length, math.exp(float(np.clip(x[8], *BOX_LOG_TAPER)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,17 +243,12 @@ class _BoxTarget:
 
     def corners(self, x: np.ndarray, *args) -> np.ndarray | None:
         """The box's eight corners in crop pixels (end face first), or None if invalid."""
-        c, u, v, n, w, h, length, taper = _box_pose(x, self.k, *args)
-        corner = _corner_offsets(u, v, w, h)
-        pts = np.vstack([c + corner, c - n * length + taper * corner])
-        if np.any(pts[:, 2] <= 1e-6 * self.z0) or n @ c > 0:
-            return None
-        return (self.k.project(pts) - [self.x0, self.y0]) * self.s
+        return self.corners_many([x], *args)[0]
 
     def corners_many(self, xs: list[np.ndarray], *args) -> list[np.ndarray | None]:
-        """:meth:`corners` at each of ``xs``, to the bit: a Jacobian's evaluations differ in
-        one parameter each, so their rotations and centres are computed once per distinct
-        value, and the corners of all of them together."""
+        """:meth:`corners` at each of ``xs``: a Jacobian's evaluations differ in one
+        parameter each, so their rotations and centres (:func:`_box_pose`'s) are computed
+        once per distinct value, and the corners of all of them together."""
         r0, c2, z, w0, h0, l0 = args
         rotations: dict[bytes, np.ndarray] = {}
         centres: dict[bytes, np.ndarray] = {}
@@ -248,28 +256,21 @@ class _BoxTarget:
         for x in xs:
             kr, kc = x[:3].tobytes(), x[3:5].tobytes()
             if kr not in rotations:
-                rotations[kr] = rodrigues(x[:3]) @ r0
+                rotations[kr] = _box_rotation(x, r0)
             if kc not in centres:
-                centres[kc] = self.k.ray((c2 + x[3:5])[None])[0] * z
+                centres[kc] = _box_centre(x, self.k, c2, z)
             rot.append(rotations[kr])
             cen.append(centres[kc])
-            sizes.append(
-                (
-                    w0 * math.exp(x[5]),
-                    h0 * math.exp(x[6]),
-                    l0 * math.exp(x[7]),
-                    math.exp(float(np.clip(x[8], *BOX_LOG_TAPER))),
-                )
-            )
+            sizes.append(_box_sizes(x, w0, h0, l0))
         r, c, (w, h, length, taper) = np.array(rot), np.array(cen), np.array(sizes).T
         u, v, n = r[:, :, 0], r[:, :, 1], r[:, :, 2]  # r0's columns are u, v and u x v
-        hu, hv = (0.5 * w)[:, None] * u, (0.5 * h)[:, None] * v
+        hu, hv = (0.5 * w)[:, None] * u, (0.5 * h)[:, None] * v  # as _corner_offsets, for each
         corner = np.stack([-hu - hv, hu - hv, hu + hv, -hu + hv], axis=1)
         pts = np.concatenate(
             [c[:, None] + corner, (c - n * length[:, None])[:, None] + taper[:, None, None] * corner], axis=1
         )
         bad = np.any(pts[:, :, 2] <= 1e-6 * self.z0, axis=1) | (np.einsum("ij,ij->i", n, c) > 0)
-        px = self.k.fx * pts[:, :, 0] / pts[:, :, 2] + self.k.cx
+        px = self.k.fx * pts[:, :, 0] / pts[:, :, 2] + self.k.cx  # as Intrinsics.project
         py = self.k.fy * pts[:, :, 1] / pts[:, :, 2] + self.k.cy
         proj = (np.stack([px, py], axis=2) - [self.x0, self.y0]) * self.s
         return [None if b else p for b, p in zip(bad, proj)]

@@ -1,7 +1,7 @@
 """The focal length when neither the user nor EXIF gives it (docs/modeling.md item 8): the
-likeliest FoV by the outlines of the straight boxes and the far rims of the round bodies
-seen with their profile, else a rectangle's vanishing points where they are finite, else a
-typical camera's.
+likeliest FoV by the outlines of the straight boxes, the far rims of the round bodies seen
+with their profile and the profiles of two round bodies on one axis, else a rectangle's
+vanishing points where they are finite, else a typical camera's.
 
 **The box's outline** (:func:`box_focal`). A box's edges run to its end face's vanishing
 points, its far end's as well as its near end's, so the box fitted at each trial FoV
@@ -267,32 +267,41 @@ def rim_focal(
     return _cue_focal(_rim_terms, masks, labels, curved, cx, cy)
 
 
-def _rim_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
-    """Each straight round body's far-rim negative log-likelihood over ``cameras``."""
-    terms = []
+def _round_ends(masks: MaskSet, labels, curved: dict[str, float] | None) -> list[tuple[Instance, Instance, Ellipse]]:
+    """The straight round bodies seen with a round profile: each body, its profile and the
+    profile's ellipse (bodies whose profile fits none are left out). The far rims and the
+    coaxial pairs read these."""
+    ends = []
     for body in masks.bodies:
         profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
         if not body.cls.is_cylinder or not profiles or not _straight(body, curved):
             continue
-        ll = _rim_log_likelihood(masks, body, profiles[0], cameras)
+        try:
+            ends.append((body, profiles[0], fit_ellipse(profiles[0].mask, profiles[0].source)))
+        except BadInputError:
+            continue
+    return ends
+
+
+def _rim_terms(masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]) -> list[np.ndarray]:
+    """Each straight round body's far-rim negative log-likelihood over ``cameras``."""
+    terms = []
+    for body, profile, cap in _round_ends(masks, labels, curved):
+        ll = _rim_log_likelihood(masks, body, profile, cap, cameras)
         if ll is not None:
             terms.append(ll)
     return terms
 
 
 def _rim_log_likelihood(
-    masks: MaskSet, body: Instance, profile: Instance, cameras: list[Intrinsics]
+    masks: MaskSet, body: Instance, profile: Instance, cap: Ellipse, cameras: list[Intrinsics]
 ) -> np.ndarray | None:
     """How much less likely each camera's focal length is than the best (its negative log, up to
     a constant): the far arc's squared residuals over :data:`RIM_SIGMA_PX` squared, from
     the fit with the least (:func:`_far_rim`); None where the arc is not read at
-    :data:`RIM_MIN_FITTED` of them."""
+    :data:`RIM_MIN_FITTED` of them. ``cap``: the profile's ellipse."""
     union = body.mask | profile.mask
     outline = crack_points(union)
-    try:
-        cap = fit_ellipse(profile.mask, profile.source)
-    except BadInputError:
-        return None
     free = _free_points(masks, body, profile, outline) & (np.abs(conic_distance(cap.conic, outline)) > RIM_CAP_PX)
     fits: list[tuple[float, int] | None] = []
     for k in cameras:
@@ -406,15 +415,7 @@ def _coaxial_terms(
     masks: MaskSet, labels, curved: dict[str, float] | None, cameras: list[Intrinsics]
 ) -> list[np.ndarray]:
     """Each coaxial pair's negative log-likelihood over ``cameras`` (:func:`coaxial_focal`)."""
-    ends = []
-    for body in masks.bodies:
-        profiles = [p for p in labels.profiles_of[body.name] if p.cls.is_cylinder]
-        if not body.cls.is_cylinder or not profiles or not _straight(body, curved):
-            continue
-        try:
-            ends.append((body, profiles[0], fit_ellipse(profiles[0].mask, profiles[0].source)))
-        except BadInputError:
-            continue
+    ends = _round_ends(masks, labels, curved)
     terms = []
     for i, (b1, p1, e1) in enumerate(ends):
         for b2, p2, e2 in ends[i + 1 :]:
@@ -455,10 +456,10 @@ def _coaxial_fits(cameras: list[Intrinsics], end1, end2, pts: list[np.ndarray]) 
     profiles' own circles there; None where it fails. (Also starting each camera from
     its neighbour's fit, as the boxes are carried, never gave a smaller residual on the
     development lamps.)"""
+    (p1, u1, e1), (p2, u2, e2) = end1, end2
     fits: list[tuple[float, int] | None] = []
     for k in cameras:
         try:
-            (p1, u1, e1), (p2, u2, e2) = end1, end2
             start = _coaxial_start(k, tube_end_face(p1, u1, k, e1), tube_end_face(p2, u2, k, e2))
             fits.append(_coaxial_fit(k, start, pts))
         except (BadInputError, ValueError, ArithmeticError, np.linalg.LinAlgError):
